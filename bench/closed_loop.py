@@ -6,7 +6,8 @@ trajectory), reference: ramp 0 -> 1 deg/s in 1 s, then hold.
 
 Variants:
 
-* ``runner rk4-c``    — :class:`ratetable.loop.LoopRunner`, RK4 in C (default);
+* ``runner rk4-c``    — :class:`ratetable.loop.LoopRunner` on an :class:`~ratetable.source.fmu_table.FmuTable`,
+  RK4 in C (default);
 * ``runner rk4-py``   — the same RK4 in Python (each FMI call through ctypes);
 * ``runner cvode``    — the runner with CVODE re-initialised every period;
 * ``runner rk4-c + fused ml|pm`` — rk4-c with the fusion block in the loop
@@ -22,8 +23,8 @@ Variants:
   start value of ``v_cmd`` (computed by the same PI at t = 0) -- the
   closest honest equivalent of our sample -> command -> step order.
 
-Each is compared at t = 10 s with :func:`ratetable.loop.reference.
-reference_closed_loop` (hand-written ODE + PI, DOP853 at rtol 1e-10 between
+Each is compared at t = 10 s with ``reference_closed_loop`` of
+``tests/_support/reference_loop.py`` (hand-written ODE + PI, DOP853 at rtol 1e-10 between
 samples).  The runner (rk4-c) and FMPy are timed best of ``--repeat``
 (default 3), interleaved.  Speed = loop wall time only (plant construction, FMU extraction
 excluded for all variants); the FMPy figure includes its instantiate and
@@ -41,13 +42,20 @@ import shutil
 import tempfile
 import time
 
+import sys
+from pathlib import Path
+
 import numpy as np
 
+# the independent reference loop is a test oracle: it lives with the tests, not in the package
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+
 from ratetable.compiler.build import ensure_fmu
-from ratetable.config.defaults import CONTROLLER
+from ratetable.defaults import CONTROLLER
 from ratetable.loop import LoopRunner, PIRateController, Segment, SegmentSchedule
-from ratetable.loop.reference import reference_closed_loop
+from _support.reference_loop import reference_closed_loop
 from ratetable.plant import Plant
+from ratetable.source.fmu_table import FmuTable
 from ratetable.units import DEG, rads_to_dph
 
 RATE = 1000.0
@@ -68,11 +76,11 @@ def run_ours(fmu, solver, backend="c", fused=None):
         from ratetable.sensors import SensorSuite
 
         est = FusedRateEstimator(SensorSuite(T0=DT), method=fused)
-    with Plant(fmu, solver=solver, backend=backend) as p:
+    with FmuTable(Plant(fmu, solver=solver, backend=backend)) as table:
         ctrl = PIRateController(reference_w(), DT, kp=KP, ki=KI, v_limit=VLIM, t_track=TTRACK,
                                 feedback="w" if est is None else "w_est")
-        rec = LoopRunner(p, ctrl, rate=RATE, estimator=est).run(DURATION)
-        params = p.parameters
+        rec = LoopRunner(table, ctrl, rate=RATE, estimator=est).run(DURATION)
+        params = table.plant.parameters
     x = np.array(list(rec.final_state.values()))
     return rec.meta["wall_s"], x, params
 

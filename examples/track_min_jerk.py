@@ -60,6 +60,7 @@ def main(out_dir=None, show: bool = False) -> dict:
     from ratetable.control import design
     from ratetable.control.report import summary
     from ratetable.loop import LoopRunner
+    from ratetable.source.fmu_table import FmuTable
     from ratetable.plant import Plant
     from ratetable.units import ARCSEC, DEG, dps_to_rads, rads_to_dps
 
@@ -72,7 +73,7 @@ def main(out_dir=None, show: bool = False) -> dict:
     print(summary(d))
     ctl = d.controller(prof, feedforward="profile")
     with Plant() as plant:
-        rec = LoopRunner(plant, ctl, rate=RATE_HZ).run(prof.duration + 0.2)
+        rec = LoopRunner(FmuTable(plant), ctl, rate=RATE_HZ).run(prof.duration + 0.2)
     s = rec.signals
     t = s["t"]
     ref = prof(t)

@@ -14,6 +14,7 @@ __all__ = [
     "StructuralError",
     "FmuError",
     "SimulationError",
+    "LifecycleError",
     "DriverError",
     "FusionError",
 ]
@@ -45,6 +46,10 @@ class FmuError(RateTableError, RuntimeError):
 
 class SimulationError(RateTableError, RuntimeError):
     """A simulation failed (solver did not converge, non-finite state)."""
+
+
+class LifecycleError(RateTableError, RuntimeError):
+    """A table source was used in the wrong lifecycle state (e.g. a command while inactive)."""
 
 
 class DriverError(RateTableError, IOError):

@@ -20,6 +20,7 @@ import re
 import numpy as np
 import pytest
 
+from ratetable.compose import build_reference
 from ratetable.cli import main
 from ratetable.config.loader import load_config
 from ratetable.control import make_controller
@@ -55,7 +56,7 @@ def test_run_with_a_designed_law(tmp_path, kind, mode):
     assert (cfg.controller["kind"], cfg.controller["mode"]) == (kind, mode)
 
     law = {k: v for k, v in cfg.controller.items() if v is not None}
-    ctl = make_controller(law, cfg.rate_reference(), rate=cfg.loop["rate"], feedback=cfg.loop["feedback"])
+    ctl = make_controller(law, build_reference(cfg), rate=cfg.loop["rate"], feedback=cfg.loop["feedback"])
     ctl.reset()
     names = [c for c in rec.columns if c not in ("t", "v_cmd", "w_ref", "segment")]
     cols = {c: rec[c].tolist() for c in names}

@@ -21,12 +21,13 @@ import re
 import numpy as np
 import pytest
 
+from ratetable.compose import build_reference
 from ratetable.cli import main
 from ratetable.config.loader import load_config
 from ratetable.fusion.online import FusedRateEstimator
 from ratetable.fusion.validation import rmse_ratio
 from ratetable.loop import PIRateController
-from ratetable.loop.noise import make_suite
+from ratetable.source.noise import make_suite
 from ratetable.loop.recorder import Recording
 
 CONFIG = """
@@ -77,7 +78,7 @@ def test_run_with_fused_feedback(tmp_path, method):
     assert cfg.loop["feedback"] == "w_est" and cfg.fusion["method"] == method
     # the controller fed back w_est: the same PI on the recorded measurements gives the recorded command
     ct = cfg.controller
-    pi = PIRateController(cfg.rate_reference(), 1e-3, kp=ct["kp"], ki=ct["ki"], v_limit=ct["v_limit"],
+    pi = PIRateController(build_reference(cfg), 1e-3, kp=ct["kp"], ki=ct["ki"], v_limit=ct["v_limit"],
                           t_track=ct["t_track"], feedback="w_est")
     pi.reset()
     v = [pi.update(t, {"w_est": w}) for t, w in zip(rec.t.tolist(), rec["w_est"].tolist())]

@@ -8,7 +8,8 @@ import tomllib
 
 import pytest
 
-from ratetable.config import defaults as D
+from ratetable import defaults as D
+from ratetable.compose import build_reference
 from ratetable.config.loader import demo_text, dumps, load_config, load_demo, loads
 from ratetable.config.schema import SCHEMA, schema_table
 from ratetable.errors import ConfigError
@@ -21,8 +22,10 @@ segments = [{rate_dps = 2.0, duration = 3.0}]
 """
 
 
-def test_minimal_config_takes_every_default():
+def test_wiring_minimal_config_takes_the_defaults_module():
+    """Wiring only: absent keys resolve to ratetable.defaults (the numbers themselves are tested where they act)."""
     c = loads(MINIMAL, "min.toml")
+    assert c.source == D.SOURCE
     assert c.loop == D.LOOP
     assert {k: c.controller[k] for k in D.CONTROLLER} == D.CONTROLLER
     # the designed laws' gains have no defaults: absent from a minimal config
@@ -32,11 +35,11 @@ def test_minimal_config_takes_every_default():
     assert c.disturbance == D.DISTURBANCE
     assert c.segments == [{"rate_dps": 2.0, "duration": 3.0, "kind": "hold", "label": "",
                            "settle": D.REFERENCE["settle"]}]
-    ref = c.rate_reference()
+    ref = build_reference(c)
     assert isinstance(ref, SegmentSchedule)
     # deg/s at the edge only: 2 deg/s in the file is 2 pi/180 rad/s inside
     assert math.isclose(ref(1.0), 2 * DEG, rel_tol=1e-15)
-    assert c.duration() == 3.0
+    assert c.segments_duration() == 3.0 == ref.duration
 
 
 def test_ramp_then_hold_reference_in_si():
@@ -47,11 +50,11 @@ segments = [{kind = "ramp", rate_dps = 1.5, duration = 2}, {rate_dps = -1.0, dur
 [run]
 duration = 5.0
 """)
-    r = c.rate_reference()
+    r = build_reference(c)
     assert math.isclose(r(0.0), 0.5 * DEG) and math.isclose(r(1.0), 1.0 * DEG)
     assert math.isclose(r(2.5), -1.0 * DEG) and math.isclose(r(4.5), -1.0 * DEG)
     assert c.segments[1]["settle"] == 0.25 and c.segments[0]["settle"] == D.REFERENCE["settle"]
-    assert c.duration() == 5.0
+    assert c.run["duration"] == 5.0 and c.segments_duration() == 3.0
 
 
 @pytest.mark.parametrize("text, pattern", [
@@ -67,8 +70,12 @@ duration = 5.0
     ("[controller]\nkp = true", r"\[controller\] kp: must be a number, got True"),
     ("[controller]\nt_track = 0.0001", r"\[controller\] t_track: 0.0001 s is shorter than the loop period"),
     ("[sensors]\nseed = 1.5", r"\[sensors\] seed: must be an integer, got 1\.5"),
-    ("[sensors]\ngyro = \"servo-qa2000\"", r"\[sensors\] gyro: is a AccelerometerGrade, not a GyroGrade"),
-    ("[sensors]\nencoder = \"enc\"", r"\[sensors\] encoder: unknown sensor grade; EncoderGrade grades: encoder-0.3as"),
+    ("[sensors]\ngyro = \"\"", r"\[sensors\] gyro: must name a sensor grade"),
+    ("[source]\nkind = \"sim\"", r"\[source\] kind: must be one of 'fmu', 'recorded', 'remote', got 'sim'"),
+    ("[source]\nkind = \"remote\"", r"\[source\] address: required by kind = 'remote'"),
+    ("[source]\naddress = \"127.0.0.1:5000\"", r"\[source\] address: used only by kind = 'remote'"),
+    ("[source]\nfmu = \"missing.fmu\"", r"\[source\] fmu: no such file .*missing\.fmu"),
+    ("[source]\nloop = \"both\"", r"\[source\] loop: must be one of 'host', 'table', got 'both'"),
     ("[run]\nname = \"a/b\"", r"\[run\] name: must be letters"),
     ("[run]\nplots = 1", r"\[run\] plots: must be true or false, got 1"),
     ("[plant]\nJ = \"heavy\"", r"\[plant\] J: must be a number, got 'heavy'"),
@@ -99,7 +106,7 @@ def test_profile_path_relative_to_config_file(tmp_path):
     cfg.write_text('[reference]\nprofile = "p.csv"\n')
     c = load_config(cfg)
     assert c.profile == (tmp_path / "sub" / "p.csv").resolve()
-    ref = c.rate_reference()
+    ref = build_reference(c)
     assert isinstance(ref, ProfileReference) and ref(0.5) == pytest.approx(0.005)
     cfg.write_text('[reference]\nprofile = "missing.csv"\n')
     with pytest.raises(ConfigError, match=r"run\.toml: \[reference\] profile: no such file .*missing\.csv"):
@@ -140,15 +147,6 @@ def test_demo_config_is_the_documented_scenario():
     assert "[reference]" in demo_text()
 
 
-def test_check_plant_names(tmp_path):
-    c = loads(MINIMAL + "\n[plant]\nJ = 0.6\nb_g = 1e-6\n", "p.toml")
-    with pytest.raises(ConfigError, match=r"p\.toml: \[plant\] Jx: not a parameter of the table FMU"):
-        loads(MINIMAL + "\n[plant]\nJx = 1\n", "p.toml").check_plant(["J", "R"])
-    with pytest.raises(ConfigError, match=r"\[plant\] b_g: drawn per run by the virtual sensors"):
-        c.check_plant(["J", "b_g"], drawn=["b_g"])
-    c.check_plant(["J", "b_g"])
-
-
 def test_schema_table_lists_every_key():
     keys = {row[0] for row in schema_table()}
     for sec, ks in SCHEMA.items():
@@ -167,4 +165,4 @@ def test_docs_list_every_key():
         cells = [c.strip() for c in re.split(r"(?<!\\)\|", row.strip().strip("|"))]
         assert cells[1] == kind and cells[3] == default, (key, cells)
         if unit:
-            assert cells[2] == unit or (key == "loop.cvode_atol"), (key, cells)
+            assert cells[2] == unit, (key, cells)

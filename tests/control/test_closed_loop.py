@@ -34,6 +34,7 @@ from ratetable.control import (LQRController, ModelPIController, PIDController, 
 from ratetable.control.design import lqr_state_space, pi_state_space
 from ratetable.loop import Controller, LoopRunner
 from ratetable.plant import Plant
+from ratetable.source.fmu_table import FmuTable
 
 DT = 1e-3
 W0, DW, T_STEP = 0.5, 1e-3, 1.0
@@ -78,7 +79,7 @@ def test_fmu_small_step_matches_linear_discrete_prediction(table_fmu, name, cogg
     params = {} if cogging else NO_COG
     d = _design(linearise(W0, 0.0, params), name)
     with Plant(table_fmu, parameters=params) as p:
-        runs = [LoopRunner(p, d.controller(ref, feedforward="none", params=params)).run(T_STEP + 0.3)
+        runs = [LoopRunner(FmuTable(p), d.controller(ref, feedforward="none", params=params)).run(T_STEP + 0.3)
                 for ref in (ramp, stepped)]
     k0 = int(round(T_STEP / DT))
     y = (runs[1].signals["w"] - runs[0].signals["w"])[k0:]
@@ -96,7 +97,7 @@ def _dist(t):
 def test_lqr_integral_action_removes_steady_error_under_constant_torque(plant, lin):
     d = design_lqr(lin, DT, bandwidth_hz=BW, feedback="w")
     assert d.analysis.stable
-    rec = LoopRunner(plant, d.controller(ramp, feedforward="model"), tau_dist=_dist).run(2.4)
+    rec = LoopRunner(FmuTable(plant, tau_dist=_dist), d.controller(ramp, feedforward="model")).run(2.4)
     t, e = rec.signals["t"], rec.signals["w"] - rec.signals["w_ref"]
     peak = np.abs(e[(t > 0.8) & (t < 1.2)]).max()
     steady = abs(e[t >= 2.0].mean())
@@ -116,7 +117,7 @@ def _angle_error(rec):
 def test_position_pi_holds_the_predicted_angle_error_under_constant_torque(plant, lin):
     """Steady state: ki (phi_ref - phi) supplies the extra voltage R tau / kt that cancels tau."""
     d = design_pi(lin, DT, bandwidth_hz=BW, feedback="w", angle_feedback="phi", mode="position")
-    rec = LoopRunner(plant, d.controller(ramp, feedforward="model"), tau_dist=_dist).run(2.4)
+    rec = LoopRunner(FmuTable(plant, tau_dist=_dist), d.controller(ramp, feedforward="model")).run(2.4)
     t = rec.signals["t"]
     e_phi = _angle_error(rec)[t >= 2.0].mean()
     p = lin.params
@@ -129,7 +130,7 @@ def test_position_pi_holds_the_predicted_angle_error_under_constant_torque(plant
 
 def test_lqr_position_mode_keeps_the_angle_in_step(plant, lin):
     d = design_lqr(lin, DT, bandwidth_hz=BW, feedback="w", angle_feedback="phi", mode="position")
-    rec = LoopRunner(plant, d.controller(ramp, feedforward="model"), tau_dist=_dist).run(2.4)
+    rec = LoopRunner(FmuTable(plant, tau_dist=_dist), d.controller(ramp, feedforward="model")).run(2.4)
     t = rec.signals["t"]
     e = _angle_error(rec)
     peak = np.abs(e[(t > 0.8) & (t < 1.6)]).max()
@@ -193,7 +194,7 @@ def test_feedback_selection_gyro_and_fused_rate(table_fmu, lin):
         for fb in ("w", "gyro_w", "w_est"):
             d = design_pi(lin, DT, bandwidth_hz=BW, feedback=fb)
             est = (lambda t, m: m["w"]) if fb == "w_est" else None
-            runs[fb] = LoopRunner(p, d.controller(ramp, feedforward="model"), estimator=est).run(1.2)
+            runs[fb] = LoopRunner(FmuTable(p), d.controller(ramp, feedforward="model"), estimator=est).run(1.2)
     t = runs["w"].signals["t"]
     late = t >= 0.9
     assert runs["w"].signals["w"][late].mean() == pytest.approx(W0, rel=1e-5)
@@ -214,7 +215,7 @@ def test_anti_windup_limits_the_overshoot_of_a_saturating_step(table_fmu, kind, 
     over = {}
     with Plant(table_fmu) as p:
         for tt in (0.05, 1e6):
-            rec = LoopRunner(p, d.controller(ref, feedforward="model", t_track=tt)).run(1.5)
+            rec = LoopRunner(FmuTable(p), d.controller(ref, feedforward="model", t_track=tt)).run(1.5)
             w = rec.signals["w"]
             assert np.abs(rec.signals["v_cmd"]).max() == pytest.approx(45.0)  # it did saturate
             over[tt] = w.max() / 4.0 - 1.0

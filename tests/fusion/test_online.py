@@ -32,9 +32,10 @@ from ratetable.errors import ConfigError
 from ratetable.fusion.online import FusedRateEstimator
 from ratetable.fusion.validation import rmse_ratio
 from ratetable.loop import LoopRunner, PIRateController
-from ratetable.loop.noise import SensorNoise, make_suite
+from ratetable.source.noise import SensorNoise, make_suite
 from ratetable.loop.recorder import Recording
 from ratetable.plant import Plant
+from ratetable.source.fmu_table import FmuTable
 from ratetable.units import DEG
 
 DT = 1e-3
@@ -56,7 +57,7 @@ def run_fused(fmu, method, seed, duration):
     est = FusedRateEstimator(s, method=method)
     with Plant(fmu) as p:
         ctrl = PIRateController(reference, DT, feedback="w_est")
-        rec = LoopRunner(p, ctrl, noise=SensorNoise(s, seed=seed), estimator=est).run(duration)
+        rec = LoopRunner(FmuTable(p, noise=SensorNoise(s, seed=seed)), ctrl, estimator=est).run(duration)
     return rec, est
 
 
@@ -133,8 +134,8 @@ def test_runner_resets_the_estimator_between_runs(table_fmu):
     s = suite()
     est = FusedRateEstimator(s, method="lsq")
     with Plant(table_fmu) as p:
-        runner = LoopRunner(p, PIRateController(reference, DT, feedback="w_est"),
-                            noise=SensorNoise(s, seed=5), estimator=est)
+        runner = LoopRunner(FmuTable(p, noise=SensorNoise(s, seed=5)), PIRateController(reference, DT, feedback="w_est"),
+                            estimator=est)
         a = runner.run(0.3)["w_est"]
         b = runner.run(0.3)["w_est"]
     assert np.all(np.isfinite(a))

@@ -8,6 +8,7 @@ import pytest
 from ratetable.errors import ConfigError
 from ratetable.loop import Controller, LoopRunner, PIRateController
 from ratetable.plant import Plant
+from ratetable.source.fmu_table import FmuTable
 
 
 def test_pi_follows_its_difference_equation_including_the_clamp():
@@ -41,7 +42,7 @@ def test_anti_windup_reduces_overshoot_after_saturation(table_fmu):
     for name, t_track in (("anti-windup", 0.02), ("none", 1e9)):
         c = PIRateController(lambda t: 0.5, dt, kp=80.0, ki=1600.0, v_limit=1.2, t_track=t_track, feedback="w")
         with Plant(table_fmu) as p:
-            rec = LoopRunner(p, c).run(4.0)
+            rec = LoopRunner(FmuTable(p), c).run(4.0)
         assert np.mean(rec["v_cmd"] == 1.2) > 0.05  # it did saturate
         overshoot[name] = rec["w"].max() - 0.5
     assert overshoot["anti-windup"] < 0.3 * overshoot["none"], overshoot

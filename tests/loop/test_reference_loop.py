@@ -13,8 +13,9 @@ import numpy as np
 import pytest
 
 from ratetable.loop import LoopRunner, PIRateController, Segment, SegmentSchedule
-from ratetable.loop.reference import reference_closed_loop
+from _support.reference_loop import reference_closed_loop
 from ratetable.plant import Plant
+from ratetable.source.fmu_table import FmuTable
 from ratetable.units import DEG_PER_S
 
 DT, N = 1e-3, 300
@@ -57,7 +58,7 @@ def test_reference_is_converged(table_fmu, reference):
 
 def test_cvode_loop_agrees_with_reference_to_1e_6(table_fmu, reference):
     with Plant(table_fmu, solver="cvode", rtol=1e-10, atol=1e-14) as p:
-        rec = LoopRunner(p, _pi()).run(N * DT)
+        rec = LoopRunner(FmuTable(p), _pi()).run(N * DT)
     err = _rel_err(rec, reference)
     assert err.max() < 1e-6, err
     np.testing.assert_allclose(rec["v_cmd"], reference.v_cmd, rtol=0, atol=1e-6 * np.abs(reference.v_cmd).max())
@@ -69,7 +70,7 @@ def test_rk4_shows_fourth_order_convergence(table_fmu, reference):
     errs = []
     for h in steps:
         with Plant(table_fmu, solver="rk4", max_step=h) as p:
-            rec = LoopRunner(p, _pi()).run(N * DT)
+            rec = LoopRunner(FmuTable(p), _pi()).run(N * DT)
         errs.append(_rel_err(rec, reference).max())
     orders = [math.log2(a / b) for a, b in zip(errs[:-1], errs[1:])]
     # the smallest error must stay far above the reference's own error (~1e-12)

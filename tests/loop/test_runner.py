@@ -6,9 +6,11 @@ import numpy as np
 import pytest
 
 from ratetable.errors import ConfigError
-from ratetable.loop import NOISE_INPUTS, LoopRunner, PIRateController, Recording
+from ratetable.loop import LoopRunner, PIRateController, Recording
+from ratetable.sensors import NOISE_INPUTS
 from ratetable.loop.recorder import UNITS
 from ratetable.plant import Plant
+from ratetable.source.fmu_table import FmuTable
 
 DT = 1e-3
 SCALES = np.array([2e-6, 1e-5, 1e-4, 1e-4])  # n_enc [rad], n_gyro [rad/s], n_at, n_ac [g]
@@ -66,7 +68,7 @@ def _pi():
 
 def test_noise_is_fed_and_read_in_the_same_sample(table_fmu):
     with Plant(table_fmu) as p:
-        rec = LoopRunner(p, _pi(), noise=BlockNoise(1)).run(0.2)
+        rec = LoopRunner(FmuTable(p, noise=BlockNoise(1)), _pi()).run(0.2)
     params = rec.meta["parameters"]
     # encoder: enc_phi = phi + n_enc (no systematic error by default), same sample
     np.testing.assert_allclose(rec["enc_phi"] - rec["phi"], rec["n_enc"], rtol=0, atol=1e-15)
@@ -79,7 +81,7 @@ def test_noise_is_fed_and_read_in_the_same_sample(table_fmu):
 def test_controller_sees_exactly_the_recorded_sample(table_fmu):
     spy = Spy(DT)
     with Plant(table_fmu) as p:
-        rec = LoopRunner(p, spy, noise=BlockNoise(2)).run(0.05)
+        rec = LoopRunner(FmuTable(p, noise=BlockNoise(2)), spy).run(0.05)
     assert len(spy.seen) == len(rec) == 50
     for k, (t, m) in enumerate(spy.seen):
         assert t == k * DT == rec.t[k]
@@ -91,7 +93,7 @@ def test_controller_sees_exactly_the_recorded_sample(table_fmu):
 def test_per_step_noise_gets_the_true_angle(table_fmu):
     noise = AngleNoise(3)
     with Plant(table_fmu) as p:
-        rec = LoopRunner(p, _pi(), noise=noise).run(0.1)
+        rec = LoopRunner(FmuTable(p, noise=noise), _pi()).run(0.1)
     np.testing.assert_array_equal(noise.phis, rec["phi"])
     np.testing.assert_allclose(rec["n_enc"], 1e-3 * rec["phi"] + 1e-7 * np.arange(100), rtol=1e-15)
 
@@ -100,7 +102,7 @@ def test_fast_path_equals_generic_path(table_fmu):
     recs = []
     for backend in ("c", "python"):
         with Plant(table_fmu, backend=backend) as p:
-            rec = LoopRunner(p, _pi(), noise=BlockNoise(4), tau_dist=lambda t: 0.01 * np.sin(10 * t)).run(0.15)
+            rec = LoopRunner(FmuTable(p, noise=BlockNoise(4), tau_dist=lambda t: 0.01 * np.sin(10 * t)), _pi()).run(0.15)
         assert rec.meta["fast_path"] == (backend == "c")
         recs.append(rec)
     for name in ("phi", "w", "i_motor", "gyro_w", "v_cmd", "tau_dist", *NOISE_INPUTS):
@@ -109,7 +111,7 @@ def test_fast_path_equals_generic_path(table_fmu):
 
 def test_recording_csv_round_trips_exactly(table_fmu, tmp_path):
     with Plant(table_fmu) as p:
-        rec = LoopRunner(p, _pi(), noise=BlockNoise(5)).run(0.05)
+        rec = LoopRunner(FmuTable(p, noise=BlockNoise(5)), _pi()).run(0.05)
     path = rec.to_csv(tmp_path / "signals.csv")
     back = Recording.from_csv(path)
     assert back.columns == rec.columns and set(rec.columns) <= set(UNITS)
@@ -124,4 +126,4 @@ def test_recording_csv_round_trips_exactly(table_fmu, tmp_path):
 def test_mismatched_controller_period_is_rejected(table_fmu):
     with Plant(table_fmu) as p:
         with pytest.raises(ConfigError, match="does not match the loop rate"):
-            LoopRunner(p, PIRateController(lambda t: 0.0, 2e-3), rate=1000.0)
+            LoopRunner(FmuTable(p), PIRateController(lambda t: 0.0, 2e-3), rate=1000.0)

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from ratetable.errors import FmuError
-from ratetable.plant import Plant, physics
+from ratetable.plant import Plant
+from _support import physics
 
 INPUTS = ["v_cmd", "tau_dist", "n_enc", "n_gyro", "n_at", "n_ac"]
 OUTPUTS = ["phi", "w", "a", "i_motor", "enc_phi", "gyro_w", "acc_t", "acc_c"]

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from ratetable.plant import Plant, physics
+from ratetable.plant import Plant
+from _support import physics
 
 DT = 1e-3
 

@@ -29,7 +29,7 @@ def register(sub) -> None:
 
 def run(args) -> int:
     from ratetable.config.loader import demo_text, load_demo
-    from ratetable.report.job import run_job
+    from ratetable.compose import run_job
 
     if args.print_config:
         print(demo_text(), end="")

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ratetable.config.defaults import CONTROLLER, LOOP
+from ratetable.defaults import CONTROLLER, LOOP
 from ratetable.units import deg_to_rad, dps_to_rads
 
 __all__ = ["register", "run"]

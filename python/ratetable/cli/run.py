@@ -21,7 +21,7 @@ def register(sub) -> None:
 
 def run(args) -> int:
     from ratetable.config.loader import load_config
-    from ratetable.report.job import run_job
+    from ratetable.compose import run_job
 
     run_job(load_config(args.config), args.out, plots=False if args.no_plots else None,
             progress=not args.no_progress)

@@ -1,10 +1,10 @@
 """The run-config schema: every section and key, its type, unit, default and check.
 
 A run config is a TOML file (read by :mod:`ratetable.config.loader`) with the
-sections ``[run]``, ``[loop]``, ``[controller]``, ``[sensors]``,
+sections ``[source]``, ``[run]``, ``[loop]``, ``[controller]``, ``[sensors]``,
 ``[fusion]``, ``[reference]``, ``[disturbance]`` and, optionally, ``[plant]``.
-Every key of the first seven is declared here, once, with its default taken from
-:mod:`ratetable.config.defaults`; docs/closed_loop.md lists them (and
+Every key of the first eight is declared here, once, with its default taken from
+:mod:`ratetable.defaults`; docs/closed_loop.md lists them (and
 :func:`schema_table` prints the same table from this module, so the two
 cannot drift silently: a test compares them).
 
@@ -17,12 +17,14 @@ Design decisions:
 * **Degrees only at the edge.** The file gives rates in deg/s (keys ending
   ``_dps``); :class:`RunConfig` keeps the file's values (so it can be written
   back unchanged) and converts with :mod:`ratetable.units` where the SI
-  objects are built (:meth:`RunConfig.rate_reference`).
-* ``[plant]`` is free-form: FMU parameter name -> SI value.  Names are checked
-  against the FMU when the plant is built (:meth:`RunConfig.check_plant`),
-  since the schema does not know the FMU; parameters that the virtual
-  sensors draw per run are refused there while ``[sensors] enabled``, as the
-  draw would overwrite them.
+  objects are built (:mod:`ratetable.compose`).
+* **Declares, builds nothing.** This layer imports no runtime package
+  (plant, loop, fusion, estimators, sensors, compiler; a test checks
+  ``sys.modules``).  What only the runtime knows is checked by the
+  composition root before anything runs, with the same ``<file>: [section]
+  key`` messages: sensor grade names and kinds, ``[plant]`` names against
+  the FMU's parameters (and parameters the virtual sensors draw per run,
+  refused while ``[sensors] enabled``), the profile file's content.
 """
 
 from __future__ import annotations
@@ -33,7 +35,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping
 
-from ratetable.config import defaults as D
+from ratetable import defaults as D
 from ratetable.errors import ConfigError
 
 __all__ = ["Key", "SCHEMA", "CONTROLLER_KINDS", "LAW_KEYS", "SEGMENT_KEYS", "RunConfig", "validate", "schema_table", "SECTIONS"]
@@ -69,38 +71,17 @@ def _nonneg(v) -> str | None:
     return None if v >= 0 else "must be >= 0"
 
 
+def _grade_name(v) -> str | None:
+    # names only: whether the grade exists and is of the right kind is checked where the suite is built
+    # (ratetable.compose), since the grades are runtime objects the config layer does not import
+    return None if v else "must name a sensor grade"
+
+
 def _name(v) -> str | None:
     return None if _NAME_RE.match(v) else "must be letters, digits, '_', '.' or '-' (it names the run folder)"
 
 
-def _grade_check(cls_name: str) -> Callable[[str], str | None]:
-    def check(v: str) -> str | None:
-        from ratetable import sensors
-
-        g = sensors.GRADES.get(v)
-        ok = sorted(n for n, x in sensors.GRADES.items() if type(x).__name__ == cls_name)
-        if g is None:
-            return f"unknown sensor grade; {cls_name} grades: {', '.join(ok)}"
-        if type(g).__name__ != cls_name:
-            return f"is a {type(g).__name__}, not a {cls_name}; {cls_name} grades: {', '.join(ok)}"
-        return None
-
-    return check
-
-
-def _solvers() -> tuple[str, ...]:
-    from ratetable.plant.solvers import SOLVERS
-
-    return tuple(SOLVERS)
-
-
-L, C, S, R, F, X, U = D.LOOP, D.CONTROLLER, D.SENSORS, D.RUN, D.REFERENCE, D.DISTURBANCE, D.FUSION
-
-
-def _fusion_methods() -> tuple[str, ...]:
-    from ratetable.fusion import METHODS
-
-    return tuple(METHODS)
+L, C, S, R, F, X, U, Q = D.LOOP, D.CONTROLLER, D.SENSORS, D.RUN, D.REFERENCE, D.DISTURBANCE, D.FUSION, D.SOURCE
 
 
 def _above_one(v) -> str | None:
@@ -132,6 +113,13 @@ _GAIN_KEYS = ("kp", "ki", "kd", "t_filter", "d_weight", "k_w", "k_i", "k_z", "k_
 
 #: section -> key -> :class:`Key` (``[reference] segments/profile`` and ``[plant]`` are special).
 SCHEMA: dict[str, dict[str, Key]] = {
+    "source": {
+        "kind": Key("str", Q["kind"], "", "the table the loop talks to: 'fmu' (simulated), 'recorded' (a run "
+                    "folder), 'remote' (a table controller)", choices=D.SOURCE_KINDS),
+        "fmu": Key("str", Q["fmu"], "", "table FMU file, relative to the config file (\"\": ratetable's own FMU)"),
+        "address": Key("str", Q["address"], "", "remote table: host:port"),
+        "loop": Key("str", Q["loop"], "", "remote table: who closes the rate loop", choices=D.SOURCE_LOOPS),
+    },
     "run": {
         "name": Key("str", R["name"], "", "run name, suffix of the run folder", _name),
         "out": Key("str", R["out"], "", "parent folder of the run folders (relative: to the working directory)"),
@@ -141,14 +129,14 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
     "loop": {
         "rate": Key("float", L["rate"], "Hz", "controller and sampling rate", _positive),
-        "solver": Key("str", L["solver"], "", "plant integrator", choices=_solvers()),
+        "solver": Key("str", L["solver"], "", "plant integrator ([source] kind = \"fmu\")", choices=D.SOLVERS),
         "rk4_max_step": Key("float", L["rk4_max_step"], "s", "largest RK4 substep (must resolve L/R)", _positive),
-        "rk4_backend": Key("str", L["rk4_backend"], "", "RK4 implementation", choices=("c", "python")),
+        "rk4_backend": Key("str", L["rk4_backend"], "", "RK4 implementation", choices=D.RK4_BACKENDS),
         "cvode_rtol": Key("float", L["cvode_rtol"], "1", "CVODE relative tolerance",
                           lambda v: None if 0 < v < 1 else "must be in (0, 1)"),
         "cvode_atol": Key("float", L["cvode_atol"], "", "CVODE absolute tolerance (state units)", _positive),
-        "feedback": Key("str", L["feedback"], "", "measurement the controller feeds back",
-                        choices=("gyro_w", "w", "w_est")),
+        "feedback": Key("str", L["feedback"], "", "measurement the controller feeds back ('w': the true rate, "
+                        "a simulated table only)", choices=D.FEEDBACKS),
     },
     "controller": {
         "kind": Key("str", C["kind"], "", "control law: 'pi' (rate mode: the built-in PI), 'pid', 'lqr' "
@@ -178,13 +166,13 @@ SCHEMA: dict[str, dict[str, Key]] = {
     "sensors": {
         "enabled": Key("bool", S["enabled"], "", "virtual-sensor errors on (false: ideal sensors)"),
         "seed": Key("int", S["seed"], "", "seed of the per-run draws and the noise", _nonneg),
-        "gyro": Key("str", S["gyro"], "", "gyro grade", _grade_check("GyroGrade")),
-        "acc_t": Key("str", S["acc_t"], "", "tangential accelerometer grade", _grade_check("AccelerometerGrade")),
-        "acc_c": Key("str", S["acc_c"], "", "centripetal accelerometer grade", _grade_check("AccelerometerGrade")),
-        "encoder": Key("str", S["encoder"], "", "encoder grade", _grade_check("EncoderGrade")),
+        "gyro": Key("str", S["gyro"], "", "gyro grade", _grade_name),
+        "acc_t": Key("str", S["acc_t"], "", "tangential accelerometer grade", _grade_name),
+        "acc_c": Key("str", S["acc_c"], "", "centripetal accelerometer grade", _grade_name),
+        "encoder": Key("str", S["encoder"], "", "encoder grade", _grade_name),
     },
     "fusion": {
-        "method": Key("str", U["method"], "", "fusion block of the fused estimate w_est", choices=_fusion_methods()),
+        "method": Key("str", U["method"], "", "fusion block of the fused estimate w_est", choices=D.FUSION_METHODS),
         "encoder": Key("bool", U["encoder"], "", "fuse the encoder rate (differencing)"),
         "acc_t": Key("bool", U["acc_t"], "", "fuse the tangential accelerometer (integration from the initial rate)"),
         "acc_c": Key("bool", U["acc_c"], "", "fuse the centripetal accelerometer (where its law is valid)"),
@@ -213,7 +201,7 @@ SEGMENT_KEYS: dict[str, Key] = {
 }
 
 #: All sections, in file order.
-SECTIONS = ("run", "loop", "controller", "sensors", "fusion", "reference", "disturbance", "plant")
+SECTIONS = ("source", "run", "loop", "controller", "sensors", "fusion", "reference", "disturbance", "plant")
 
 
 def _typed(where: str, k: Key, v: Any) -> Any:
@@ -256,13 +244,17 @@ def _unknown(where: str, key: str, known: Iterable[str]) -> ConfigError:
 class RunConfig:
     """A validated run config, values as in the file (deg/s for ``*_dps``), all defaults filled.
 
+    Plain data: the objects a run is made of (table source, reference,
+    controller, estimator) are built from it by :mod:`ratetable.compose`.
+
     Attributes
     ----------
-    run, loop, controller, sensors, reference, disturbance, fusion : section -> key -> value.
+    source, run, loop, controller, sensors, reference, disturbance, fusion : section -> key -> value.
     segments : list of segment tables (all keys filled; ``settle`` resolved).
     profile : absolute path of the profile CSV, or None.
     plant : FMU parameter overrides (SI).
-    source : file the config came from (for messages).
+    origin : file the config came from (for messages).
+    base_dir : folder that relative paths in the config are taken from.
     """
 
     run: dict[str, Any]
@@ -272,40 +264,19 @@ class RunConfig:
     reference: dict[str, Any]
     disturbance: dict[str, Any]
     fusion: dict[str, Any] = field(default_factory=lambda: {k: v.default for k, v in SCHEMA["fusion"].items()})
+    source: dict[str, Any] = field(default_factory=lambda: {k: v.default for k, v in SCHEMA["source"].items()})
     segments: list[dict[str, Any]] = field(default_factory=list)
     profile: Path | None = None
     plant: dict[str, float] = field(default_factory=dict)
-    source: str = "<config>"
+    origin: str = "<config>"
 
-    # -- SI objects ----------------------------------------------------------------------
-    def rate_reference(self):
-        """The rate reference: :class:`~ratetable.loop.setpoint.SegmentSchedule` or ``ProfileReference``."""
-        from ratetable.loop.setpoint import ProfileReference, Segment, SegmentSchedule
-        from ratetable.units import dps_to_rads
+    def where(self, section: str, key: str | None = None) -> str:
+        """``<file>: [section] key`` for messages."""
+        return f"{self.origin}: [{section}]" + (f" {key}" if key else "")
 
-        if self.profile is not None:
-            return ProfileReference.from_csv(self.profile)
-        segs = [Segment(s["kind"], s["duration"], dps_to_rads(s["rate_dps"]), s["label"]) for s in self.segments]
-        return SegmentSchedule(segs, w_start=dps_to_rads(self.reference["start_dps"]))
-
-    def duration(self, reference=None) -> float:
-        """Simulated time [s]: ``[run] duration``, else the reference's duration."""
-        if self.run["duration"] is not None:
-            return float(self.run["duration"])
-        ref = reference if reference is not None else self.rate_reference()
-        return float(ref.duration)
-
-    def check_plant(self, parameter_names: Iterable[str], drawn: Iterable[str] = ()) -> None:
-        """Refuse ``[plant]`` names the FMU lacks, and names the sensor draw would overwrite."""
-        names = list(parameter_names)
-        drawn = set(drawn)
-        for k in self.plant:
-            if k not in names:
-                raise ConfigError(f"{self.source}: [plant] {k}: not a parameter of the table FMU; "
-                                  f"parameters: {', '.join(names)}")
-            if k in drawn:
-                raise ConfigError(f"{self.source}: [plant] {k}: drawn per run by the virtual sensors "
-                                  f"([sensors] enabled = true); set enabled = false to fix it by hand")
+    def segments_duration(self) -> float | None:
+        """Sum of the segments' durations [s] (None for a profile reference)."""
+        return None if self.profile is not None else float(sum(s["duration"] for s in self.segments))
 
     # -- round trip ----------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
@@ -412,7 +383,23 @@ def validate(data: Mapping[str, Any], source: str = "<config>", base_dir: Path |
     for k, v in _table(source, "plant", data.get("plant", {})).items():
         plant[k] = _typed(f"{source}: [plant] {k}", Key("float", None), v)
 
-    return RunConfig(**resolved, segments=segments, profile=profile, plant=plant, source=source)
+    src = resolved["source"]
+    if src["fmu"]:
+        fmu = Path(src["fmu"])
+        if not fmu.is_absolute():
+            fmu = (base_dir or Path.cwd()) / fmu
+        if not fmu.is_file():
+            raise ConfigError(f"{source}: [source] fmu: no such file {str(fmu)!r}")
+        src["fmu"] = str(fmu.resolve())
+    if src["kind"] == "remote" and not src["address"]:
+        raise ConfigError(f"{source}: [source] address: required by kind = 'remote' (host:port)")
+    # a key another kind uses, given a value, would be silently unused: refuse it (the defaults are "")
+    if src["kind"] != "remote" and src["address"]:
+        raise ConfigError(f"{source}: [source] address: used only by kind = 'remote', got kind = {src['kind']!r}")
+    if src["kind"] != "fmu" and src["fmu"]:
+        raise ConfigError(f"{source}: [source] fmu: used only by kind = 'fmu', got kind = {src['kind']!r}")
+
+    return RunConfig(**resolved, segments=segments, profile=profile, plant=plant, origin=source)
 
 
 def schema_table() -> list[tuple[str, str, str, str, str]]:

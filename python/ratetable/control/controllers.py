@@ -52,7 +52,7 @@ from __future__ import annotations
 import math
 from typing import Mapping
 
-from ratetable.config.defaults import CONTROLLER
+from ratetable.defaults import CONTROLLER
 from ratetable.control.feedforward import ModelFeedForward
 from ratetable.control.linear import ANGLE_FEEDBACK, RATE_FEEDBACK
 from ratetable.errors import ConfigError

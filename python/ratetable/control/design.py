@@ -47,7 +47,7 @@ import control as ct
 import numpy as np
 from scipy.optimize import brentq
 
-from ratetable.config.defaults import CONTROLLER, LOOP
+from ratetable.defaults import CONTROLLER, LOOP
 from ratetable.control.analysis import LoopAnalysis, analyse, closed_loop, quick
 from ratetable.control.linear import ANGLE_FEEDBACK, RATE_FEEDBACK, LinearPlant, linearise
 from ratetable.errors import ConfigError

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from typing import Callable, Mapping
 
-from ratetable.config.defaults import CONTROLLER, LOOP
+from ratetable.defaults import CONTROLLER, LOOP
 from ratetable.errors import ConfigError
 from ratetable.loop.protocol import RateReference
 

@@ -3,8 +3,10 @@
 One row per sample ``k`` (``t_k = k dt``): the inputs applied (``v_cmd``,
 ``tau_dist`` held from ``t_k`` to ``t_{k+1}``; noise inputs set at ``t_k``), the
 FMU outputs read at ``t_k`` after the noise inputs were set, the reference
-and, if a rate estimator is in the loop, its estimate.  Units SI, as in
-:data:`UNITS` (accelerometers in g).  The state at the end of the last period
+and, if a rate estimator is in the loop, its estimate.  Units as the source
+declared its channels (SI; accelerometer readings in g are dimensionless,
+unit ``1``, as in the FMU), :data:`UNITS` for the columns of ratetable's own
+table.  The state at the end of the last period
 (``t_n``) is kept in :attr:`Recording.final_state`.
 
 CSV: ``#`` comment lines (``# key: value`` metadata, then ``# units: ...``),
@@ -27,9 +29,9 @@ __all__ = ["Recording", "UNITS", "COLUMNS"]
 #: Unit of every recorded column.
 UNITS = {
     "t": "s", "w_ref": "rad/s", "v_cmd": "V", "tau_dist": "N.m",
-    "n_enc": "rad", "n_gyro": "rad/s", "n_at": "g", "n_ac": "g",
+    "n_enc": "rad", "n_gyro": "rad/s", "n_at": "1", "n_ac": "1",
     "phi": "rad", "w": "rad/s", "a": "rad/s2", "i_motor": "A",
-    "enc_phi": "rad", "gyro_w": "rad/s", "acc_t": "g", "acc_c": "g",
+    "enc_phi": "rad", "gyro_w": "rad/s", "acc_t": "1", "acc_c": "1",
     "w_est": "rad/s", "segment": "1",
 }
 #: Column order of the CSV (``w_est`` only when present).
@@ -43,13 +45,23 @@ class Recording:
     Attributes
     ----------
     signals : column name -> array of shape (n,).
-    final_state : state names -> value at t_n = n dt.
-    meta : solver, rates, timings (JSON-serialisable).
+    final_state : state names -> value at t_n = n dt (a simulated table's; empty otherwise).
+    meta : source, rates, timings (JSON-serialisable).
+    units : column name -> unit (default: :data:`UNITS`).
     """
 
     signals: dict[str, np.ndarray]
     final_state: dict[str, float] = field(default_factory=dict)
     meta: dict = field(default_factory=dict)
+    units: dict[str, str] = field(default_factory=dict)
+
+    def unit(self, name: str) -> str:
+        """Unit of a column (declared, else :data:`UNITS`, else ``"?"``)."""
+        return self.units.get(name) or UNITS.get(name, "?")
+
+    def has(self, name: str) -> bool:
+        """True when the recording has column ``name`` (e.g. the truth ``w``, only in simulations)."""
+        return name in self.signals
 
     def __getitem__(self, name: str) -> np.ndarray:
         try:
@@ -76,7 +88,7 @@ class Recording:
         head = ["ratetable closed-loop recording (one row per sample; see docs/closed_loop.md)"]
         head += [f"{k}: {json.dumps(v)}" for k, v in self.meta.items()]
         head.append("final_state: " + json.dumps(self.final_state))
-        head.append("units: " + ",".join(UNITS.get(c, "?") for c in cols))
+        head.append("units: " + ",".join(self.unit(c) for c in cols))
         with open(path, "w") as fh:
             for h in head:
                 fh.write(f"# {h}\n")
@@ -90,6 +102,7 @@ class Recording:
         path = Path(path)
         meta: dict = {}
         final: dict = {}
+        units_line: list[str] = []
         header = None
         n_comment = 0
         with open(path) as fh:
@@ -100,7 +113,9 @@ class Recording:
                     key, sep, val = body.partition(": ")
                     if sep and key == "final_state":
                         final = json.loads(val)
-                    elif sep and key != "units":
+                    elif sep and key == "units":
+                        units_line = val.split(",")
+                    elif sep:
                         try:
                             meta[key] = json.loads(val)
                         except json.JSONDecodeError:
@@ -113,4 +128,5 @@ class Recording:
         data = np.loadtxt(path, delimiter=",", skiprows=n_comment + 1, ndmin=2)
         if data.shape[1] != len(header):
             raise ConfigError(f"{path}: {data.shape[1]} values per row but {len(header)} columns in the header")
-        return cls({c: data[:, j] for j, c in enumerate(header)}, final, meta)
+        units = dict(zip(header, units_line)) if len(units_line) == len(header) else {}
+        return cls({c: data[:, j] for j, c in enumerate(header)}, final, meta, units)

@@ -25,7 +25,7 @@ from typing import Mapping
 
 import numpy as np
 
-from ratetable.config.defaults import LOOP
+from ratetable.defaults import LOOP
 from ratetable.errors import FmuError
 from ratetable.plant.fmu import FmuModel
 from ratetable.plant.solvers import Solver, make_solver
@@ -95,6 +95,11 @@ class Plant:
         return {n: self.fmu.variables[n].start for n in self.parameter_names}
 
     @property
+    def overrides(self) -> dict[str, float]:
+        """Parameter overrides applied at every reset."""
+        return dict(self._overrides)
+
+    @property
     def inputs(self) -> dict[str, float]:
         """Input values currently held."""
         return dict(self._inputs)
@@ -157,6 +162,14 @@ class Plant:
             raise FmuError(f"advance_to({t_end!r}) is not after the plant time {self.time!r}")
         self.solver.advance(t_end, dt_nominal)
         self.time = float(t_end)
+
+    def synchronise(self, t: float, inputs: Mapping[str, float]) -> None:
+        """After an integrator outside the plant (the loop's C fast path) advanced the FMU instance to
+        ``t`` [s] with ``inputs`` held last: take over that time and those inputs."""
+        self._check(inputs, self.input_names, "input")
+        self.time = float(t)
+        self.solver.t = self.time
+        self._inputs.update({k: float(v) for k, v in inputs.items()})
 
     @property
     def x(self) -> np.ndarray:

@@ -24,13 +24,15 @@ import math
 
 import numpy as np
 
+from ratetable import defaults as D
 from ratetable.errors import ConfigError, FmuError, SimulationError
 from ratetable.plant.fmu import FmuModel
 
 __all__ = ["Solver", "RK4Solver", "CVodeSolver", "make_solver", "SOLVERS"]
 
-#: Solver names accepted by :func:`make_solver` (and the config's ``loop.solver``).
-SOLVERS = ("rk4", "cvode")
+#: Solver names accepted by :func:`make_solver` (declared with the config's ``loop.solver`` in
+#: :mod:`ratetable.defaults`).
+SOLVERS = D.SOLVERS
 
 
 class Solver:

@@ -1,10 +1,11 @@
-"""Run jobs and their reports: run folder, per-segment statistics, plots.
+"""Reports of runs: per-segment statistics, the printed summary, plots.
 
-Stable names: :func:`run_job`, :class:`JobResult`, :func:`segment_stats`.
-See docs/closed_loop.md for the run-folder format.
+The report reads recordings and run folders; it does not build or drive a
+run (that is :mod:`ratetable.compose`).  Stable names: :func:`summarise`,
+:func:`segment_stats`, :func:`format_summary`.  See docs/closed_loop.md for
+the run-folder format.
 """
 
-from ratetable.report.job import JobResult, run_job
-from ratetable.report.summary import segment_stats
+from ratetable.report.summary import format_summary, segment_stats, summarise
 
-__all__ = ["run_job", "JobResult", "segment_stats"]
+__all__ = ["summarise", "segment_stats", "format_summary"]

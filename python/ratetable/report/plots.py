@@ -3,8 +3,9 @@
 Three figures, rates in deg/s and errors in deg/h (converted by
 :mod:`ratetable.units` here, at the edge):
 
-* ``rate.png`` — reference, true rate and gyro reading;
-* ``rate_error.png`` — ``w - w_ref`` and ``gyro_w - w_ref``; the vertical
+* ``rate.png`` — reference, true rate (simulations only), fused estimate
+  (when the run had one) and gyro reading;
+* ``rate_error.png`` — ``w - w_ref`` (simulations only) and ``gyro_w - w_ref``; the vertical
   range is set from the settled parts of the segments, so start-up
   transients do not flatten the steady-state error to a line;
 * ``electrical.png`` — command voltage and motor current.
@@ -40,7 +41,11 @@ def plot_run(rec, windows: Sequence[dict], folder: str | Path, title: str = "") 
 
     fig, ax = plt.subplots(figsize=(9, 4.5))
     ax.plot(t, rads_to_dps(rec["gyro_w"]), lw=0.5, color="tab:orange", alpha=0.7, label="gyro_w (measured)")
-    ax.plot(t, rads_to_dps(rec["w"]), lw=1.0, color="tab:blue", label="w (true)")
+    truth = rec.has("w")  # a simulated table's true rate; a real table has none
+    if truth:
+        ax.plot(t, rads_to_dps(rec["w"]), lw=1.0, color="tab:blue", label="w (true)")
+    if rec.has("w_est"):
+        ax.plot(t, rads_to_dps(rec["w_est"]), lw=0.6, color="tab:purple", alpha=0.8, label="w_est (fused)")
     ax.plot(t, rads_to_dps(rec["w_ref"]), lw=1.0, ls="--", color="k", label="w_ref (reference)")
     _marks(ax, windows)
     ax.set(xlabel="t [s]", ylabel="rate [deg/s]", title=f"{title}: rate".strip(": "))
@@ -48,16 +53,17 @@ def plot_run(rec, windows: Sequence[dict], folder: str | Path, title: str = "") 
     ax.grid(alpha=0.3)
     paths.append(save_figure(fig, folder / PLOTS[0]))
 
-    e = rads_to_dph(rec["w"] - rec["w_ref"])
     eg = rads_to_dph(rec["gyro_w"] - rec["w_ref"])
+    e = rads_to_dph(rec["w"] - rec["w_ref"]) if truth else None
     settled = np.zeros(t.shape, bool)
     for w in windows:
         settled |= (t >= w["t_start"] + w["settle"]) & (t < w["t_end"])
     fig, ax = plt.subplots(figsize=(9, 4.5))
     ax.plot(t, eg, lw=0.4, color="tab:orange", alpha=0.5, label="gyro_w - w_ref")
-    ax.plot(t, e, lw=0.8, color="tab:blue", label="w - w_ref (true)")
+    if truth:
+        ax.plot(t, e, lw=0.8, color="tab:blue", label="w - w_ref (true)")
     if settled.any():
-        lo, hi = np.percentile(np.r_[e[settled], eg[settled]], [0.5, 99.5])
+        lo, hi = np.percentile(np.r_[e[settled] if truth else [], eg[settled]], [0.5, 99.5])
         pad = 0.5 * (hi - lo) + 1e-12
         ax.set_ylim(lo - pad, hi + pad)
     for w in windows:

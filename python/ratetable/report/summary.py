@@ -1,10 +1,15 @@
 """Per-segment statistics of a closed-loop run and the printed summary.
 
-The rate error is ``e = w - w_ref``: the *true* platform rate (FMU state, no
-sensor error) minus the reference, so it shows what the table really does,
-including what the controller cannot see (gyro bias and scale-factor error
-are tracked, not rejected, when the loop closes on the gyro).  The error the
-controller sees, ``gyro_w - w_ref``, is reported beside it.
+The report works from a recording and the resolved config alone (what a
+run folder holds), never from the live pipeline.
+
+When the source is a simulation, the rate error is ``e = w - w_ref``: the
+*true* platform rate (FMU state, no sensor error) minus the reference, so it
+shows what the table really does, including what the controller cannot see
+(gyro bias and scale-factor error are tracked, not rejected, when the loop
+closes on the gyro).  The error the controller sees, ``gyro_w - w_ref``, is
+reported beside it.  A real table has no truth: then the ``err_*`` entries
+are None and the measured errors (gyro, fused estimate) are what is reported.
 
 Each segment's statistics use its *settled part* ``[t_start + settle,
 t_end)``: the transient after a step or the start of a ramp is left out.  The
@@ -22,7 +27,7 @@ import numpy as np
 
 from ratetable.units import rads_to_dph
 
-__all__ = ["segment_windows", "segment_stats", "format_summary"]
+__all__ = ["segment_windows", "segment_stats", "format_summary", "summarise", "fusion_summary"]
 
 
 def segment_windows(cfg, duration: float) -> list[dict]:
@@ -49,13 +54,13 @@ def _stats(x: np.ndarray, prefix: str) -> dict:
             f"{prefix}_mean_dph": rads_to_dph(m), f"{prefix}_std_dph": rads_to_dph(s)}
 
 
-def segment_stats(t: np.ndarray, w: np.ndarray, w_ref: np.ndarray, gyro_w: np.ndarray,
+def segment_stats(t: np.ndarray, w: np.ndarray | None, w_ref: np.ndarray, gyro_w: np.ndarray,
                   windows: Sequence[dict], w_est: np.ndarray | None = None) -> list[dict]:
     """Rate-error statistics of the settled part of each window.
 
     Parameters
     ----------
-    t, w, w_ref, gyro_w : recorded samples [s], [rad/s].
+    t, w, w_ref, gyro_w : recorded samples [s], [rad/s] (``w``, the truth, None on a real table).
     windows : from :func:`segment_windows`.
     w_est : the fused estimate, when the run had one [rad/s].
 
@@ -67,17 +72,18 @@ def segment_stats(t: np.ndarray, w: np.ndarray, w_ref: np.ndarray, gyro_w: np.nd
     ``w_est - w_ref`` (``est_err_*``).
     """
     rows = []
-    e, eg = w - w_ref, gyro_w - w_ref
+    e = None if w is None else w - w_ref
+    eg = gyro_w - w_ref
     ee = None if w_est is None else w_est - w_ref
     for win in windows:
         t0 = win["t_start"] + win["settle"]
         m = (t >= t0) & (t < win["t_end"])
         row = dict(win, settled_from=t0, n=int(m.sum()))
-        row.update(_stats(e[m], "err"))
+        row.update(_stats(e[m] if e is not None else np.empty(0), "err"))
         row.update(_stats(eg[m], "gyro_err"))
         if ee is not None:
             row.update(_stats(ee[m], "est_err"))
-        mx = float(np.max(np.abs(e[m]))) if m.any() else None
+        mx = float(np.max(np.abs(e[m]))) if (e is not None and m.any()) else None
         row["err_max_abs_rad_s"] = mx
         row["err_max_abs_dph"] = None if mx is None else rads_to_dph(mx)
         rows.append(row)
@@ -88,13 +94,59 @@ def _f(x, fmt: str) -> str:
     return "-" if x is None or (isinstance(x, float) and math.isnan(x)) else format(x, fmt)
 
 
+def fusion_summary(stats: dict | None, rec) -> dict:
+    """The fused estimator's counts (its ``stats()``) and, with the truth, its error ``w_est - w`` beside the
+    gyro's (from sample 1)."""
+    out = dict(stats or {})
+    for name, col in (("est", "w_est"), ("gyro", "gyro_w")):
+        rms = None
+        if rec.has("w") and rec.has(col):
+            e = (rec[col] - rec["w"])[1:]
+            rms = float(np.sqrt(np.mean(e * e))) if e.size else None
+        out[f"{name}_err_rms_rad_s"] = rms
+        out[f"{name}_err_rms_dph"] = None if rms is None else rads_to_dph(rms)
+    return out
+
+
+def summarise(rec, cfg, *, run_dir=None, fusion_stats: dict | None = None) -> tuple[dict, list[dict]]:
+    """The run's summary (summary.json, without ``files``/``total_wall_s``) and its segment windows.
+
+    Adds the ``segment`` column (index of each sample's window) to ``rec``.
+    """
+    m = rec.meta
+    windows = segment_windows(cfg, m["duration_s"])
+    starts = np.array([w["t_start"] for w in windows])
+    rec.signals["segment"] = (np.searchsorted(starts, rec.t, side="right") - 1).astype(float)
+    rec.units.setdefault("segment", "1")
+    seg_rows = segment_stats(rec.t, rec["w"] if rec.has("w") else None, rec["w_ref"], rec["gyro_w"], windows,
+                             w_est=rec["w_est"] if rec.has("w_est") else None)
+    summary = {
+        "name": cfg.run["name"], "config": cfg.origin, "run_dir": None if run_dir is None else str(run_dir),
+        "source": m.get("source"), "fmu": m.get("fmu"), "solver": m.get("solver"), "rate_hz": m["rate_hz"],
+        "duration_s": m["duration_s"], "n_steps": m["n_steps"], "loop_wall_s": m["wall_s"],
+        "steps_per_s": m["steps_per_s"], "real_time_factor": m["real_time_factor"],
+        "sensors": cfg.sensors["enabled"], "sensor_seed": cfg.sensors["seed"] if cfg.sensors["enabled"] else None,
+        "truth": rec.has("w"), "segments": seg_rows, "parameters": m.get("parameters", {}),
+        "plant_parameters": m.get("plant_parameters", {}), "final_state": rec.final_state,
+        "units": {k: rec.unit(k) for k in rec.columns},
+    }
+    if rec.has("w_est"):
+        summary["fusion"] = fusion_summary(fusion_stats, rec)
+    return summary, windows
+
+
 def format_summary(summary: dict) -> str:
     """The short text summary printed by ``ratetable demo`` / ``ratetable run``."""
+    how = f"solver {summary['solver']}" if summary.get("solver") else f"source {summary.get('source')}"
     lines = [f"run {summary['name']}: {summary['duration_s']:g} s at {summary['rate_hz']:g} Hz, "
-             f"solver {summary['solver']}, sensors {'on' if summary['sensors'] else 'off'}"]
+             f"{how}, sensors {'on' if summary['sensors'] else 'off'}"]
     est = any("est_err_mean_dph" in s for s in summary["segments"])
     beside = "gyro_w - w_ref and the fused w_est - w_ref beside" if est else "gyro_w - w_ref beside"
-    lines.append(f"rate error w - w_ref over each segment's settled part (true rate; {beside}):")
+    if summary.get("truth", True):
+        lines.append(f"rate error w - w_ref over each segment's settled part (true rate; {beside}):")
+    else:
+        lines.append(f"rate error over each segment's settled part (no true rate from this table: "
+                     f"'-'; {beside}):")
     lines.append(f"  {'segment':<14} {'rate':>9} {'settled':>13} {'mean':>10} {'std':>9} {'max|e|':>9}"
                  f" {'gyro mean':>10} {'gyro std':>9}" + (f" {'est mean':>10} {'est std':>9}" if est else ""))
     lines.append(f"  {'':<14} {'deg/s':>9} {'s':>13} {'deg/h':>10} {'deg/h':>9} {'deg/h':>9}"

@@ -2,7 +2,7 @@
 
 Nothing here touches the FMU, the solvers of :mod:`ratetable.plant` or the
 controller classes of :mod:`ratetable.loop`: the plant is
-:mod:`ratetable.plant.physics` (the equations typed from the Modelica
+:mod:`_support.physics` (tests/_support/physics.py) (the equations typed from the Modelica
 sources), the discrete PI with back-calculation anti-windup is written out
 again below, and between samples ``scipy.integrate.solve_ivp`` (DOP853)
 integrates at a tight tolerance with the command held.  The tests and
@@ -17,8 +17,8 @@ from typing import Callable, Mapping
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from ratetable.errors import SimulationError
-from ratetable.plant import physics
+
+from _support import physics
 
 __all__ = ["ReferenceResult", "reference_closed_loop"]
 
@@ -70,7 +70,7 @@ def reference_closed_loop(parameters: Mapping[str, float], w_ref: Callable[[floa
         sol = solve_ivp(lambda _t, z: physics.rhs(z, u, p), (tk, (k + 1) * dt), x, method="DOP853",
                         rtol=rtol, atol=atol)
         if not sol.success:
-            raise SimulationError(f"reference solve_ivp failed in period {k}: {sol.message}")
+            raise RuntimeError(f"reference solve_ivp failed in period {k}: {sol.message}")
         x = sol.y[:, -1]
         xs[k + 1] = x
         vs[k] = v

@@ -14,7 +14,8 @@ from __future__ import annotations
 import math
 from typing import Mapping
 
-from ratetable.units import G0
+#: standard gravity [m/s2] (CGPM 1901), restated here so the oracle shares no code with the product
+G0 = 9.80665
 
 __all__ = ["rhs", "outputs", "STATE_NAMES"]
 

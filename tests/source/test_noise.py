@@ -9,8 +9,9 @@ import pytest
 
 from ratetable.errors import ConfigError
 from ratetable.loop import LoopRunner, PIRateController
-from ratetable.loop.noise import SensorNoise, make_suite
+from ratetable.source.noise import SensorNoise, make_suite
 from ratetable.plant import Plant
+from ratetable.source.fmu_table import FmuTable
 from ratetable.sensors import SensorRun
 from ratetable.units import DEG
 
@@ -108,7 +109,7 @@ def test_in_the_loop_fast_equals_exact_and_encoder_is_quantised(table_fmu):
     with Plant(table_fmu) as p:
         for exact in (False, True):
             ctrl = PIRateController(lambda t: 2 * DEG, DT)
-            runs.append(LoopRunner(p, ctrl, rate=1 / DT, noise=SensorNoise(suite(), seed=5, exact=exact)).run(n * DT))
+            runs.append(LoopRunner(FmuTable(p, noise=SensorNoise(suite(), seed=5, exact=exact)), ctrl, rate=1 / DT).run(n * DT))
     fast, exact = runs
     for c in ("n_enc", "n_gyro", "enc_phi", "gyro_w", "w", "v_cmd"):
         np.testing.assert_allclose(fast[c], exact[c], rtol=0, atol=1e-15, err_msg=c)

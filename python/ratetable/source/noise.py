@@ -52,7 +52,7 @@ def make_suite(T0: float, gyro: str, acc_t: str, acc_c: str, encoder: str):
 
 
 class SensorNoise:
-    """Noise source (see :class:`ratetable.loop.protocol.NoiseSource`) over a SensorRun.
+    """Noise source (see :class:`ratetable.source.fmu_table.NoiseSource`) over a SensorRun.
 
     Parameters
     ----------

@@ -1,14 +1,40 @@
-"""Every default of a run, in one place.
+"""Every default of a run and every name a config may choose from, in one place.
 
-The config schema (:mod:`ratetable.config.schema`), the plant, the loop
-runner and the CLI take their defaults from here; nothing else writes these
-numbers.  Units are those of the config file (rates in deg/s at the edge, SI
-otherwise).
+A leaf module (pure data, no imports): the config layer
+(:mod:`ratetable.config.schema`) declares its keys with these defaults and
+choices, and the runtime packages (plant, loop, control, fusion) take their
+keyword defaults from here, so neither depends on the other and nothing else
+writes these numbers.  A test holds the runtime registries (solvers, fusion
+methods, source kinds) equal to the names declared here.  Units are those of
+the config file (rates in deg/s at the edge, SI otherwise).
 """
 
 from __future__ import annotations
 
-__all__ = ["LOOP", "CONTROLLER", "SENSORS", "FUSION", "RUN", "REFERENCE", "SEGMENT", "DISTURBANCE"]
+__all__ = ["LOOP", "CONTROLLER", "SENSORS", "FUSION", "RUN", "REFERENCE", "SEGMENT", "DISTURBANCE",
+           "SOURCE", "SOURCE_KINDS", "SOURCE_LOOPS", "SOLVERS", "RK4_BACKENDS", "FEEDBACKS",
+           "FUSION_METHODS"]
+
+#: ``[source] kind`` values: the table the loop talks to (:mod:`ratetable.source`).
+SOURCE_KINDS = ("fmu", "recorded", "remote")
+#: ``[source] loop`` values of a remote table: the host closes the rate loop, or the table's own controller does.
+SOURCE_LOOPS = ("host", "table")
+#: Plant integrators of an FMU source (:data:`ratetable.plant.solvers.SOLVERS`).
+SOLVERS = ("rk4", "cvode")
+#: Implementations of the RK4 integrator.
+RK4_BACKENDS = ("c", "python")
+#: What the controller may feed back: the gyro reading, the true rate (simulation only), the fused estimate.
+FEEDBACKS = ("gyro_w", "w", "w_est")
+#: Per-sample fusion blocks (:data:`ratetable.fusion.METHODS`).
+FUSION_METHODS = ("lsq", "ml", "pm")
+
+#: ``[source]``: the table the loop talks to.
+SOURCE = {
+    "kind": "fmu",             # "fmu" (simulated) | "recorded" (a run folder) | "remote" (a table controller)
+    "fmu": "",                 # table FMU file; "": ratetable's own FMU (built on first use)
+    "address": "",             # remote table: host:port
+    "loop": "host",            # remote table: "host" (we close the rate loop) | "table" (its controller does)
+}
 
 #: ``[loop]``: sampling and integration.
 LOOP = {

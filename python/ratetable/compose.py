@@ -1,0 +1,316 @@
+"""The composition root: a run config in, a run (and its run folder) out.
+
+This is the one module that knows every stage of the pipeline
+(docs/architecture.md): it builds the table source, the rate reference, the
+controller, the estimator and the recording from a validated
+:class:`~ratetable.config.schema.RunConfig`, and :func:`run_job` (behind
+``ratetable demo`` and ``ratetable run``) runs them and hands the recording
+to the report.  It does not know how any stage works inside.
+
+Checks that need runtime objects happen here, before anything runs, with
+the config's ``<file>: [section] key`` messages: sensor grades (name and
+kind), ``[source]`` kinds not available in this build, ``[plant]`` names
+against the FMU's parameters (and parameters the virtual sensors draw),
+``[loop] feedback = "w"`` (the true rate) on a source without truth.
+
+Run folder ``<out>/<UTC timestamp>_<name>/`` (docs/closed_loop.md):
+
+============== ===============================================================
+recording.csv  one row per sample (:mod:`ratetable.loop.recorder`): ``#``
+               metadata lines (source, channels, ...), ``# units: ...``,
+               header, ``%.17g`` values
+config.toml    the resolved config (every default filled in); re-run with
+               ``ratetable run config.toml``
+summary.json   per-segment statistics, timings, parameters, final state
+               (:mod:`ratetable.report.summary`)
+\\*.png         plots (:mod:`ratetable.report.plots`), unless ``[run] plots = false``
+============== ===============================================================
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any, Callable, TextIO
+
+import numpy as np
+
+from ratetable.config.loader import dumps
+from ratetable.config.schema import RunConfig
+from ratetable.errors import ConfigError, RateTableError
+
+__all__ = ["Run", "build_run", "build_reference", "build_suite", "run_job", "JobResult", "make_run_dir", "FILES"]
+
+#: Files of a run folder (plots: :data:`ratetable.report.plots.PLOTS`).
+FILES = ("recording.csv", "config.toml", "summary.json")
+
+#: ``[sensors]`` key -> (suite role, grade class name).
+_GRADE_KEYS = {"gyro": "GyroGrade", "acc_t": "AccelerometerGrade", "acc_c": "AccelerometerGrade",
+               "encoder": "EncoderGrade"}
+
+
+# --------------------------------------------------------------------------- parts
+def build_suite(cfg: RunConfig):
+    """The sensor suite of ``[sensors]`` (grades) at the loop period; names and kinds checked."""
+    from ratetable import sensors
+
+    grades = {}
+    for key, cls_name in _GRADE_KEYS.items():
+        name = cfg.sensors[key]
+        g = sensors.GRADES.get(name)
+        ok = sorted(n for n, x in sensors.GRADES.items() if type(x).__name__ == cls_name)
+        if g is None:
+            raise ConfigError(f"{cfg.where('sensors', key)}: unknown sensor grade; {cls_name} grades: "
+                              f"{', '.join(ok)}, got {name!r}")
+        if type(g).__name__ != cls_name:
+            raise ConfigError(f"{cfg.where('sensors', key)}: is a {type(g).__name__}, not a {cls_name}; "
+                              f"{cls_name} grades: {', '.join(ok)}, got {name!r}")
+        grades[key] = g
+    return sensors.SensorSuite(T0=1.0 / cfg.loop["rate"], **grades)
+
+
+def build_reference(cfg: RunConfig):
+    """The rate reference: :class:`~ratetable.loop.setpoint.SegmentSchedule` or ``ProfileReference``."""
+    from ratetable.loop.setpoint import ProfileReference, Segment, SegmentSchedule
+    from ratetable.units import dps_to_rads
+
+    if cfg.profile is not None:
+        return ProfileReference.from_csv(cfg.profile)
+    segs = [Segment(s["kind"], s["duration"], dps_to_rads(s["rate_dps"]), s["label"]) for s in cfg.segments]
+    return SegmentSchedule(segs, w_start=dps_to_rads(cfg.reference["start_dps"]))
+
+
+def _fmu_file(cfg: RunConfig, fmu_path) -> Path:
+    if fmu_path is not None:
+        return Path(fmu_path)
+    if cfg.source["fmu"]:
+        return Path(cfg.source["fmu"])
+    from ratetable.compiler.build import build_fmu
+
+    # = ensure_fmu(), saying so when the FMU has to be (re)built (first run, edited sources)
+    t0 = time.perf_counter()
+    res = build_fmu()
+    if res.built:
+        print(f"built the table FMU {res.path} in {time.perf_counter() - t0:.1f} s (first use or "
+              f"sources changed)", file=sys.stderr)
+    return res.path
+
+
+def _build_source(cfg: RunConfig, suite, fmu_path):
+    """The table source of ``[source]`` and the names of the parameters its virtual sensors draw."""
+    kind = cfg.source["kind"]
+    if kind != "fmu":
+        raise ConfigError(f"{cfg.where('source', 'kind')}: {kind!r} tables are not available in this version "
+                          f"(only 'fmu'), got {kind!r}")
+    from ratetable.plant.plant import Plant
+    from ratetable.sensors import SensorRun
+    from ratetable.source.fmu_table import FmuTable
+    from ratetable.source.noise import SensorNoise
+
+    lp, sn = cfg.loop, cfg.sensors
+    noise, drawn = None, []
+    if sn["enabled"]:
+        noise = SensorNoise(suite, seed=sn["seed"])
+        drawn = list(SensorRun(suite, seed=sn["seed"]).params)
+    plant = Plant(_fmu_file(cfg, fmu_path), solver=lp["solver"], max_step=lp["rk4_max_step"],
+                  rtol=lp["cvode_rtol"], atol=lp["cvode_atol"], backend=lp["rk4_backend"])
+    try:
+        names = plant.parameter_names
+        for k in cfg.plant:
+            if k not in names:
+                raise ConfigError(f"{cfg.where('plant', k)}: not a parameter of the table FMU; "
+                                  f"parameters: {', '.join(names)}")
+            if k in drawn:
+                raise ConfigError(f"{cfg.where('plant', k)}: drawn per run by the virtual sensors "
+                                  f"([sensors] enabled = true); set enabled = false to fix it by hand")
+        return FmuTable(plant, noise=noise, tau_dist=cfg.disturbance["torque"], parameters=cfg.plant)
+    except BaseException:
+        plant.close()
+        raise
+
+
+def _build_estimator(cfg: RunConfig, suite, source):
+    from ratetable.fusion.online import FusedRateEstimator
+
+    fu = cfg.fusion
+    r = source.properties.get("r")
+    if r is None:
+        raise ConfigError(f"{cfg.where('fusion')}: the table source does not state the accelerometers' "
+                          f"radius 'r' that the fused estimate needs")
+    fused = ["gyro"] + [s for s in ("encoder", "acc_t", "acc_c") if fu[s]]
+    return FusedRateEstimator(suite, method=fu["method"], r=float(r), w0=float(source.initial_rate),
+                              sensors=fused, gate=fu["gate"], drop_ratio=fu["drop_ratio"],
+                              clk_bound=fu["clk_bound"])
+
+
+def _build_controller(cfg: RunConfig, reference):
+    lp, ct = cfg.loop, cfg.controller
+    dt = 1.0 / lp["rate"]
+    if (ct["kind"], ct["mode"]) == ("pi", "rate"):
+        from ratetable.loop.controllers import PIRateController
+
+        ff = getattr(reference, "feedforward", None) if ct["feedforward"] else None
+        return PIRateController(reference, dt, kp=ct["kp"], ki=ct["ki"], v_limit=ct["v_limit"],
+                                t_track=ct["t_track"], feedback=lp["feedback"], feedforward=ff)
+    from ratetable.control import make_controller  # a designed law (ratetable design): PID, LQR, a position mode
+
+    law = {k: v for k, v in ct.items() if v is not None}
+    return make_controller(law, reference, rate=lp["rate"], feedback=lp["feedback"], params=cfg.plant or None)
+
+
+@dataclass
+class Run:
+    """A run built from a config: its parts, ready to :meth:`execute` (close it, or use ``with``)."""
+
+    cfg: RunConfig
+    source: Any
+    reference: Any
+    controller: Any
+    estimator: Any
+    runner: Any
+    duration: float
+    suite: Any = None
+    extra: dict = field(default_factory=dict)
+
+    def execute(self):
+        """Run the loop once; the :class:`~ratetable.loop.recorder.Recording`."""
+        return self.runner.run(self.duration)
+
+    def close(self) -> None:
+        self.source.close()
+
+    def __enter__(self) -> "Run":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def build_run(cfg: RunConfig, *, fmu_path: str | Path | None = None,
+              progress: Callable[[int, int], None] | None = None) -> Run:
+    """Build the run of ``cfg``: source, reference, controller, estimator and loop runner.
+
+    Parameters
+    ----------
+    cfg : the validated config.
+    fmu_path : table FMU (overrides ``[source] fmu``; default: ratetable's own, built on first use).
+    progress : the runner's ``(k, n)`` callback.
+    """
+    from ratetable.loop.runner import LoopRunner
+
+    suite = build_suite(cfg)
+    reference = build_reference(cfg)
+    duration = float(cfg.run["duration"]) if cfg.run["duration"] is not None else float(reference.duration)
+    source = _build_source(cfg, suite, fmu_path)
+    try:
+        feedback = cfg.loop["feedback"]
+        if feedback == "w" and not source.has_truth:
+            raise ConfigError(f"{cfg.where('loop', 'feedback')}: 'w' is the true rate, which only a simulated "
+                              f"table has; this source's channels: {', '.join(source.names())}")
+        estimator = _build_estimator(cfg, suite, source) if feedback == "w_est" else None
+        controller = _build_controller(cfg, reference)
+        runner = LoopRunner(source, controller, rate=cfg.loop["rate"], estimator=estimator, progress=progress)
+    except BaseException:
+        source.close()
+        raise
+    return Run(cfg, source, reference, controller, estimator, runner, duration, suite)
+
+
+# --------------------------------------------------------------------------- the job
+@dataclass
+class JobResult:
+    """What :func:`run_job` produced."""
+
+    run_dir: Path
+    summary: dict
+    recording: Any
+
+
+def make_run_dir(out: str | Path, name: str) -> Path:
+    """Create ``<out>/<UTC timestamp>_<name>/`` (``-2``, ``-3``... if taken in the same second)."""
+    out = Path(out)
+    stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f"cannot create the output folder {str(out)!r}: {exc.strerror or exc}") from None
+    for i in range(1, 1000):
+        d = out / (f"{stamp}_{name}" if i == 1 else f"{stamp}_{name}-{i}")
+        try:
+            d.mkdir()
+            return d
+        except FileExistsError:
+            continue
+    raise ConfigError(f"{out}: more than 999 runs named {name!r} in one second")
+
+
+def _json_safe(x):
+    if isinstance(x, dict):
+        return {k: _json_safe(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_json_safe(v) for v in x]
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    if isinstance(x, Path):
+        return str(x)
+    return x
+
+
+def run_job(cfg: RunConfig, out: str | Path | None = None, *, plots: bool | None = None,
+            progress: bool = True, fmu_path: str | Path | None = None,
+            stream: TextIO | None = None) -> JobResult:
+    """Run a config and write its run folder; print the summary to ``stream`` (default stdout).
+
+    Parameters
+    ----------
+    cfg : the validated config.
+    out : parent of the run folder (default ``[run] out``).
+    plots : override ``[run] plots``.
+    progress : show the tqdm progress bar (on stderr).
+    fmu_path : table FMU (default: ``[source] fmu``, else ratetable's own).
+    """
+    from tqdm import tqdm
+
+    from ratetable.report.summary import format_summary, summarise
+
+    stream = stream if stream is not None else sys.stdout
+    wall0 = time.perf_counter()
+    bar = tqdm(total=1, unit="step", unit_scale=True, desc=cfg.run["name"], disable=not progress,
+               file=sys.stderr, leave=False)
+
+    def tick(k, n):
+        if bar.total != n:
+            bar.reset(total=n)
+        bar.update(k - bar.n)
+
+    try:
+        with build_run(cfg, fmu_path=fmu_path, progress=tick) as run:
+            rec = run.execute()
+            fusion_stats = run.estimator.stats() if run.estimator is not None else None
+    finally:
+        bar.close()
+
+    run_dir = make_run_dir(out if out is not None else cfg.run["out"], cfg.run["name"])
+    try:
+        summary, windows = summarise(rec, cfg, run_dir=run_dir, fusion_stats=fusion_stats)
+        rec.to_csv(run_dir / FILES[0])
+        stamp = datetime.now(timezone.utc).isoformat(timespec="seconds")
+        (run_dir / FILES[1]).write_text(dumps(cfg, header=f"resolved config of run {run_dir.name} ({stamp})\n"
+                                                          f"source: {cfg.origin}"))
+        do_plots = cfg.run["plots"] if plots is None else plots
+        plot_files: list[str] = []
+        if do_plots:
+            from ratetable.report.plots import plot_run
+
+            plot_files = [p.name for p in plot_run(rec, windows, run_dir, title=cfg.run["name"])]
+        summary["files"] = list(FILES) + plot_files
+        summary["total_wall_s"] = time.perf_counter() - wall0
+        (run_dir / FILES[2]).write_text(json.dumps(_json_safe(summary), indent=2) + "\n")
+    except OSError as exc:
+        raise RateTableError(f"writing the run folder {run_dir} failed: {exc}") from exc
+    print(format_summary(summary), file=stream)
+    return JobResult(run_dir, summary, rec)

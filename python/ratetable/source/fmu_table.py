@@ -1,0 +1,337 @@
+"""A simulated table: the FMU plant, its solver, the virtual sensors' errors and the truth.
+
+:class:`FmuTable` is the only place that knows FMU inputs, solvers and how
+the virtual sensors' random errors get into the readings (as FMU inputs:
+the product's FMU contains the sensor models, see fmu/readme.md).  To the
+loop it is a :class:`~ratetable.source.base.TableSource` like any other.
+
+Frame layout (one row per sample ``k``, ``t_k = k dt``)::
+
+    t | FMU outputs (readings; truth phi, w, a) | noise inputs n_enc n_gyro n_at n_ac | tau_dist
+
+Order within a period, as before the source existed (docs/closed_loop.md):
+``read`` sets the sensor-noise inputs of sample ``k`` and reads every output
+at ``t_k`` (so the noise just set is in the readings); ``write(v)`` sets
+``v_cmd = v`` and ``tau_dist(t_k)`` and integrates to ``t_{k+1}`` with both
+held.
+
+With the C RK4 solver both are one ctypes call into the helper
+(:mod:`ratetable.plant.native`) that reads the noise from, and writes the
+outputs into, the frame block's row directly; a motion-independent noise
+source is drawn for the whole run at :meth:`open` and written into each
+bound block at once.  Any other solver runs the same sequence through the
+:class:`~ratetable.plant.Plant` API.  The true angle that a per-step noise
+source needs (encoder sectors, quantisation) is the FMU output ``phi``; the
+state it equals is found once, by probing the FMU, never assumed to be
+state 0.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable, Mapping, Protocol, Sequence, runtime_checkable
+
+import numpy as np
+
+from ratetable.errors import ConfigError, FmuError
+from ratetable.plant.plant import Plant
+from ratetable.plant.solvers import RK4Solver
+from ratetable.sensors.run import NOISE_INPUTS
+from ratetable.source.base import Channel, FrameBlock, TableSource
+
+__all__ = ["FmuTable", "NoiseSource", "NOISE_INPUTS", "TRUTH", "COMMAND_INPUT", "DISTURBANCE_INPUT"]
+
+
+
+#: FMU outputs that are the true motion (frame channels of kind "truth").
+TRUTH = ("phi", "w", "a")
+#: FMU input the loop's command goes to.
+COMMAND_INPUT = "v_cmd"
+#: FMU input of the external disturbance torque [N.m].
+DISTURBANCE_INPUT = "tau_dist"
+
+
+@runtime_checkable
+class NoiseSource(Protocol):
+    """Virtual-sensor errors of a run: FMU noise inputs per sample and per-run parameter draws.
+
+    Either in one block (``block(n) -> array (n, 4)``, when the noise does
+    not depend on the motion -- fastest), or per step (``sample(k, phi) -> 4
+    floats``, when it depends on the true angle, e.g. encoder quantisation).
+    ``parameters()`` returns the per-run FMU parameter draws (biases, scale
+    factors), applied before the run.
+    """
+
+    #: True when :meth:`sample` must be called per step (noise depends on phi).
+    per_step: bool
+
+    def reset(self, n: int, dt: float) -> None:
+        """Start a run of ``n`` samples at period ``dt`` [s] (re-seeds)."""
+
+    def parameters(self) -> Mapping[str, float]:
+        """Per-run FMU parameter values (e.g. ``{"b_g": ..., "M_g": ...}``)."""
+
+    def block(self, n: int) -> np.ndarray:
+        """Noise inputs of all ``n`` samples, shape ``(n, 4)``, order :data:`NOISE_INPUTS`."""
+
+    def sample(self, k: int, phi: float) -> Sequence[float]:
+        """Noise inputs of sample ``k`` given the true angle ``phi`` [rad]."""
+
+
+def _unit(u: str) -> str:
+    return u if u else "1"
+
+
+class FmuTable(TableSource):
+    """The table FMU as a table source.
+
+    Parameters
+    ----------
+    plant : the FMU plant (its solver chosen); the table owns it from now on and closes it.
+    noise : virtual-sensor noise, or None (noise inputs 0: ideal sensors).
+    tau_dist : disturbance torque [N.m], constant or a function of ``t`` [s].
+    parameters : FMU parameter overrides applied at every run (default: the
+        plant's own overrides; the noise source's per-run draws are applied on top).
+    """
+
+    kind = "fmu"
+
+    def __init__(self, plant: Plant, *, noise: NoiseSource | None = None,
+                 tau_dist: float | Callable[[float], float] = 0.0, parameters: Mapping[str, float] | None = None):
+        super().__init__()
+        self.plant, self.noise, self.tau_dist = plant, noise, tau_dist
+        self.parameters = dict(plant.overrides if parameters is None else parameters)
+        f = plant.fmu
+        missing = [n for n in (COMMAND_INPUT,) if n not in plant.input_names]
+        if missing:
+            raise FmuError(f"{f.path.name}: the table FMU has no input {missing[0]!r} (inputs: "
+                           f"{', '.join(plant.input_names)})")
+        self._noise_names = tuple(n for n in NOISE_INPUTS if n in plant.input_names)
+        if noise is not None and len(self._noise_names) != len(NOISE_INPUTS):
+            raise FmuError(f"{f.path.name}: virtual sensors need the noise inputs {', '.join(NOISE_INPUTS)}; "
+                           f"the FMU has {', '.join(self._noise_names) or 'none'}")
+        self._has_tau = DISTURBANCE_INPUT in plant.input_names
+        if not self._has_tau and (callable(tau_dist) or tau_dist != 0.0):
+            raise FmuError(f"{f.path.name}: a disturbance torque needs the FMU input {DISTURBANCE_INPUT!r}")
+        self._outputs = tuple(plant.output_names)
+
+        def chan(name: str, kind: str) -> Channel:
+            v = f.variables[name]
+            return Channel(name, _unit(v.unit), v.description, kind)
+
+        readings = [chan(n, "truth" if n in TRUTH else "reading") for n in self._outputs]
+        inputs = [chan(n, "input") for n in self._noise_names]
+        if self._has_tau:
+            inputs.append(chan(DISTURBANCE_INPUT, "input"))
+        self.channels = tuple(readings + inputs)
+        self.command = chan(COMMAND_INPUT, "input")
+        self._hold_names = (COMMAND_INPUT,) + ((DISTURBANCE_INPUT,) if self._has_tau else ())
+        self._col_noise = 1 + len(self._outputs)
+        self._iphi: int | None | bool = False  # False: not probed yet; None: phi is no single state
+        solver = plant.solver
+        self.fast = isinstance(solver, RK4Solver) and solver.backend == "c"
+        self._run_params: dict[str, float] = {}
+        self._w0 = 0.0
+        self._blk = None
+        self._k = 0
+
+    # -- what the source knows -------------------------------------------------------------
+    @property
+    def properties(self) -> Mapping[str, float]:
+        """The FMU's parameter values for this run (overrides and per-run draws included)."""
+        return self.plant.parameters
+
+    @property
+    def initial_rate(self) -> float:
+        """True rate at t = 0 [rad/s]: the FMU output ``w`` after the reset (before the first run: after a
+        reset with the overrides; the per-run draws do not move the table)."""
+        if self.state == "configured":
+            self.plant.reset(self.parameters)
+            return float(self.plant.get("w")["w"]) if "w" in self._outputs else 0.0
+        return self._w0
+
+    def describe(self) -> dict:
+        p, s = self.plant, self.plant.solver
+        d = super().describe()
+        d.update({"fmu": str(p.fmu.path), "solver": s.name, "fast_path": self.fast,
+                  "parameters": dict(self._run_params), "plant_parameters": p.parameters,
+                  "final_state": dict(zip(p.state_names, map(float, p.x))),
+                  "angle_state": p.state_names[self._iphi] if type(self._iphi) is int else None})
+        if isinstance(s, RK4Solver) and self.dt == self.dt:
+            d["rk4_substeps"] = s.substeps(self.dt)
+        return d
+
+    # -- lifecycle -------------------------------------------------------------------------
+    def _open(self, dt: float, n: int | None) -> None:
+        if n is None or n < 1:
+            raise ConfigError(f"a simulated table needs the number of periods of the run, got {n!r}")
+        p = self.plant
+        params = dict(self.parameters)
+        self._noise_block = None
+        if self.noise is not None:
+            self.noise.reset(n, dt)
+            params.update(self.noise.parameters())
+            if not self.noise.per_step:
+                blk = np.asarray(self.noise.block(n), dtype=float)
+                if blk.shape != (n, len(NOISE_INPUTS)):
+                    raise ConfigError(f"noise block has shape {blk.shape}, expected {(n, len(NOISE_INPUTS))}")
+                self._noise_block = blk
+        p.reset(params)
+        self._run_params = params
+        if self._iphi is False:
+            self._iphi = self._probe_state("phi") if "phi" in self._outputs else None
+        if self.noise is not None and self.noise.per_step and self._iphi is None and "phi" not in self._outputs:
+            raise FmuError(f"{p.fmu.path.name}: per-step sensor noise needs the true angle output 'phi'")
+        self._w0 = float(p.get("w")["w"]) if "w" in self._outputs else 0.0
+        t = np.arange(n) * dt
+        if callable(self.tau_dist):
+            self._tau = [float(self.tau_dist(tk)) for tk in t]
+        else:
+            self._tau = [float(self.tau_dist)] * n
+        self._t = t
+        self._n = n
+        self._k = 0
+        self._blk = None
+        self._per_step = self.noise is not None and self.noise.per_step
+        self._noise_sample = self.noise.sample if self._per_step else None
+        if self.fast:
+            self._setup_native()
+
+    def _probe_state(self, output: str) -> int | None:
+        """Index of the continuous state that the output ``output`` equals (two distinct probes)."""
+        p = self.plant
+        x0 = p.x.copy()
+        nx = len(x0)
+        hits = None
+        try:
+            for probe in (1.0 + 0.37 * np.arange(nx), -2.0 - 0.61 * np.arange(nx)[::-1]):
+                p.fmu.set_x(probe)
+                v = float(p.get(output)[output])
+                js = {j for j in range(nx) if v == probe[j]}
+                hits = js if hits is None else hits & js
+        finally:
+            p.fmu.set_x(x0)
+            p.solver.reset(p.time)
+        return next(iter(hits)) if hits is not None and len(hits) == 1 else None
+
+    def _setup_native(self) -> None:
+        p = self.plant
+        solver: RK4Solver = p.solver
+        c = solver.ctx
+        for arr, names in ((c.hold_vr, self._hold_names), (c.noise_vr, self._noise_names),
+                           (c.y_vr, self._outputs)):
+            for j, vr in enumerate(p.fmu.vr(names)):
+                arr[j] = vr
+        c.n_hold, c.n_noise, c.n_y = len(self._hold_names), len(self._noise_names), len(self._outputs)
+        solver.reset(p.time)
+        self._nsub = solver.substeps(self.dt)
+        self._hold = np.zeros(len(self._hold_names))
+        self._hold_ptr = self._hold.ctypes.data
+        c.n_rhs = 0
+        self._ctx, self._cref, self._x = c, solver.ctx_ref, c.x
+        self._rt_sample, self._rt_advance = solver.lib.rt_sample, solver.lib.rt_advance
+        self._off_noise = 8 * self._col_noise
+        self._read, self._write = self._read_native, self._write_native
+
+    def _bind(self, block: FrameBlock) -> None:
+        if block.names[1:] != self.names():
+            raise ConfigError("frame block was made for other channels than this source's")
+        if not block.data.flags["C_CONTIGUOUS"]:
+            raise ConfigError("frame block must be C-contiguous")
+        k0, rows = block.k0, block.rows
+        if not (k0 <= self._k < k0 + rows):
+            raise ConfigError(f"frame block holds samples {k0}..{k0 + rows - 1}; the next sample is {self._k}")
+        m = max(0, min(rows, self._n - k0))
+        d = block.data
+        d[:m, 0] = self._t[k0:k0 + m]
+        if self._noise_block is not None:
+            j = self._col_noise
+            d[:m, j:j + len(NOISE_INPUTS)] = self._noise_block[k0:k0 + m]
+        if self._has_tau:
+            d[:m, -1] = self._tau[k0:k0 + m]
+        self._blk = block
+        self._base, self._stride = d.ctypes.data, d.strides[0]
+
+    def _read(self, block: FrameBlock, i: int) -> None:
+        k = self._k
+        if k >= self._n:
+            raise ConfigError(f"the run was opened for {self._n} periods; sample {k} is past its end")
+        if block is not self._blk:
+            self._bind(block)
+        p = self.plant
+        if block.k0 + i != k:
+            raise ConfigError(f"row {i} of a block starting at sample {block.k0} is not the next sample {k}")
+        d = block.data
+        j = self._col_noise
+        if self._per_step:
+            d[i, j:j + 4] = self.noise.sample(k, self._phi_now())
+        if self._noise_names:
+            p.set_inputs(dict(zip(self._noise_names, d[i, j:j + len(self._noise_names)].tolist())))
+        d[i, 1:j] = p.fmu.get(self._outputs)
+
+    def _read_native(self, block: FrameBlock, i: int) -> None:
+        # the hot path: one ctypes call; noise read from and outputs written into the block's row
+        k = self._k
+        if k >= self._n:
+            raise ConfigError(f"the run was opened for {self._n} periods; sample {k} is past its end")
+        if block is not self._blk:
+            self._bind(block)
+        row = self._base + i * self._stride
+        if self._per_step:
+            j = self._col_noise
+            block.data[i, j:j + 4] = self._noise_sample(k, self._x[self._iphi] if self._iphi is not None
+                                                        else self._phi_now())
+        if self._rt_sample(self._cref, row + self._off_noise, row + 8):
+            raise self._ctx.error(f" (sample {k})")
+
+    def _phi_now(self) -> float:
+        """True angle [rad] at the current sample (the output ``phi``; its state when one was found)."""
+        if self._iphi is not None:
+            return float(self.plant.x[self._iphi])
+        return float(self.plant.get("phi")["phi"])
+
+    def _write(self, v_cmd: float) -> None:
+        k = self._k
+        p = self.plant
+        vals = {COMMAND_INPUT: float(v_cmd)}
+        if self._has_tau:
+            vals[DISTURBANCE_INPUT] = self._tau[k]
+        p.set_inputs(vals)
+        p.advance_to((k + 1) * self.dt, dt_nominal=self.dt)  # t_{k+1} = (k+1) dt exactly, not accumulated
+        self._k = k + 1
+
+    def _write_native(self, v_cmd: float) -> None:
+        k = self._k
+        h = self._hold
+        h[0] = v_cmd
+        if self._has_tau:
+            h[1] = self._tau[k]
+        if self._rt_advance(self._cref, self._hold_ptr, (k + 1) * self.dt, self._nsub):
+            raise self._ctx.error(f" (period {k})")
+        self._k = k + 1
+
+    def _stop(self) -> None:
+        p = self.plant
+        t = self._k * self.dt
+        if self.fast:
+            s = p.solver
+            s.n_rhs += s.ctx.n_rhs
+            s.ctx.n_rhs = 0
+            held = {COMMAND_INPUT: float(self._hold[0])}
+            if self._has_tau:
+                held[DISTURBANCE_INPUT] = float(self._hold[1])
+            if self._blk is not None and self._noise_names and self._k:
+                i = self._k - 1 - self._blk.k0
+                if 0 <= i < self._blk.rows:
+                    j = self._col_noise
+                    held.update(zip(self._noise_names, self._blk.data[i, j:j + 4].tolist()))
+            p.synchronise(t, held)
+        elif not math.isclose(p.time, t, rel_tol=1e-12, abs_tol=1e-15):
+            raise FmuError(f"plant time {p.time!r} != k dt = {t!r} after the run")
+        self._blk = None
+
+    def _close(self) -> None:
+        self.plant.close()
+
+    def __repr__(self) -> str:
+        return f"FmuTable({self.plant.fmu.path.name}, solver={self.plant.solver.name}, state={self.state})"
