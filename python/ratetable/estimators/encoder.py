@@ -1,8 +1,8 @@
 """Encoder rate by differencing, with the reference-clock error (DESIGN.md §2.1).
 
-    alpha_hat[k] = alpha[k] + dA0(alpha[k]) + dA_rand[k]
-    w_enc[k] = (alpha_c[k] - alpha_c[k-1]) / (T0 (1 + d_clk)),
-    alpha_c = alpha_hat - dA0(alpha_hat)      (systematic error removed)
+    phi_hat[k] = phi[k] + dA0(phi[k]) + dA_rand[k]
+    w_enc[k] = (phi_c[k] - phi_c[k-1]) / (T0 (1 + d_clk)),
+    phi_c = phi_hat - dA0(phi_hat)      (systematic error removed)
 
 ``d_clk`` is the calibrated relative error of the reference oscillator; the
 true sample period is ``T0 (1 + d_clk + delta)`` with ``delta`` the clock's
@@ -23,7 +23,7 @@ variance, shape-accurate while ``|w| clk_bound`` is well below the smallest
 component's sigma; otherwise the estimate's note says so).
 
 Correcting ``dA0`` at the *reading* instead of the true angle leaves
-``dA0'(alpha) e`` (below 1e-5 of ``e`` for sub-arcsecond harmonics).
+``dA0'(phi) e`` (below 1e-5 of ``e`` for sub-arcsecond harmonics).
 """
 
 from __future__ import annotations
@@ -80,24 +80,24 @@ class EncoderRate:
         """Believed sample period ``T0 (1 + d_clk)`` [s]."""
         return self.T0 * (1.0 + self.d_clk)
 
-    def _corrected(self, alpha_hat: np.ndarray) -> np.ndarray:
+    def _corrected(self, phi_hat: np.ndarray) -> np.ndarray:
         if not self.correct_systematic:
-            return alpha_hat
+            return phi_hat
         g = self.grade
-        return alpha_hat - dA0(alpha_hat, g.harmonics_A, g.harmonics_B)
+        return phi_hat - dA0(phi_hat, g.harmonics_A, g.harmonics_B)
 
-    def rate(self, alpha_prev: ArrayLike, alpha: ArrayLike) -> np.ndarray | float:
+    def rate(self, phi_prev: ArrayLike, phi: ArrayLike) -> np.ndarray | float:
         """Rate estimate [rad/s] from angle readings [rad] at samples k-1 and k."""
-        a0 = self._corrected(np.asarray(alpha_prev, dtype=float))
-        a1 = self._corrected(np.asarray(alpha, dtype=float))
-        # w_enc = (alpha_c[k] - alpha_c[k-1]) / (T0 (1 + d_clk))
+        a0 = self._corrected(np.asarray(phi_prev, dtype=float))
+        a1 = self._corrected(np.asarray(phi, dtype=float))
+        # w_enc = (phi_c[k] - phi_c[k-1]) / (T0 (1 + d_clk))
         w = (a1 - a0) / self.period
         return float(w) if np.ndim(w) == 0 else w
 
-    def law(self, alpha_prev: float, alpha: float, w: float = 0.0) -> PolyGaussian:
-        """Error law of :meth:`rate` [rad/s] at angles ``alpha_prev``, ``alpha`` [rad] and rate ``w``."""
-        p0 = self.grade.error_law(float(alpha_prev))
-        p1 = self.grade.error_law(float(alpha))
+    def law(self, phi_prev: float, phi: float, w: float = 0.0) -> PolyGaussian:
+        """Error law of :meth:`rate` [rad/s] at angles ``phi_prev``, ``phi`` [rad] and rate ``w``."""
+        p0 = self.grade.error_law(float(phi_prev))
+        p1 = self.grade.error_law(float(phi))
         clk = abs(float(w)) * self.clk_bound / (1.0 + self.d_clk)
         comps: dict[tuple[float, float], float] = {}
         for wi, mi, si in zip(p1.weights, p1.means, p1.sigmas):
@@ -108,11 +108,11 @@ class EncoderRate:
         m, s = zip(*comps)
         return PolyGaussian(tuple(comps.values()), m, s).scaled(1.0 / self.period)
 
-    def estimate(self, alpha_prev: float, alpha: float, w_ref: float | None = None) -> RateEstimate:
+    def estimate(self, phi_prev: float, phi: float, w_ref: float | None = None) -> RateEstimate:
         """Estimate and law; the law's clock term uses ``w_ref`` (default: the estimate)."""
-        w = float(self.rate(alpha_prev, alpha))
+        w = float(self.rate(phi_prev, phi))
         wr = w if w_ref is None else float(w_ref)
-        law = self.law(alpha_prev, alpha, wr)
+        law = self.law(phi_prev, phi, wr)
         clk = abs(wr) * self.clk_bound
         note = ""
         if clk > 0.5 * min(law.sigmas):

@@ -108,14 +108,13 @@ class LoopRunner:
         read, write = self.source.read, self.source.write
         update, ctrl = self.controller.update, self.controller
         est = self.estimator
-        names = block.names[:block.n_measured]
-        m = block.n_measured
+        names = block.names[:block.n_measured]  # zip() stops there: inputs never reach the controller
         data = block.data
         prog = self.progress
         nan = math.nan
         for k in range(n):
             read(block, k)
-            row = data[k, :m].tolist()
+            row = data[k].tolist()
             tk = row[0]
             meas = dict(zip(names, row))
             if est is not None:

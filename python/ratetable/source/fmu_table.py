@@ -28,6 +28,7 @@ state 0.
 
 from __future__ import annotations
 
+import ctypes
 import math
 from typing import Callable, Mapping, Protocol, Sequence, runtime_checkable
 
@@ -225,8 +226,11 @@ class FmuTable(TableSource):
         c.n_hold, c.n_noise, c.n_y = len(self._hold_names), len(self._noise_names), len(self._outputs)
         solver.reset(p.time)
         self._nsub = solver.substeps(self.dt)
-        self._hold = np.zeros(len(self._hold_names))
-        self._hold_ptr = self._hold.ctypes.data
+        self._hold = (ctypes.c_double * len(self._hold_names))()
+        if self._has_tau:
+            self._hold[1] = self._tau[0]
+        self._tau_varies = self._has_tau and callable(self.tau_dist)
+        self._hold_ptr = ctypes.addressof(self._hold)
         c.n_rhs = 0
         self._ctx, self._cref, self._x = c, solver.ctx_ref, c.x
         self._rt_sample, self._rt_advance = solver.lib.rt_sample, solver.lib.rt_advance
@@ -304,7 +308,7 @@ class FmuTable(TableSource):
         k = self._k
         h = self._hold
         h[0] = v_cmd
-        if self._has_tau:
+        if self._tau_varies:
             h[1] = self._tau[k]
         if self._rt_advance(self._cref, self._hold_ptr, (k + 1) * self.dt, self._nsub):
             raise self._ctx.error(f" (period {k})")
