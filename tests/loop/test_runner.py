@@ -30,7 +30,8 @@ class BlockNoise:
     def parameters(self):
         return {"b_g": 1e-5, "M_g": 1.0002}
 
-    def block(self, n):
+    def block(self, start, n):
+        # asked for chunk by chunk, in order: one generator stream, as one block would be
         return self.rng.normal(size=(n, 4)) * SCALES
 
 

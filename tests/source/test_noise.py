@@ -99,7 +99,7 @@ def test_bad_inputs_named():
         s.reset(10, 2e-3)
     s.reset(10, DT)
     with pytest.raises(ConfigError, match="per-step"):
-        s.block(10)
+        s.block(0, 10)
 
 
 def test_in_the_loop_fast_equals_exact_and_encoder_is_quantised(table_fmu):

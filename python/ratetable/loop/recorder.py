@@ -24,7 +24,7 @@ import numpy as np
 
 from ratetable.errors import ConfigError
 
-__all__ = ["Recording", "UNITS", "COLUMNS"]
+__all__ = ["Recording", "MemorySink", "UNITS", "COLUMNS"]
 
 #: Unit of every recorded column.
 UNITS = {
@@ -130,3 +130,35 @@ class Recording:
             raise ConfigError(f"{path}: {data.shape[1]} values per row but {len(header)} columns in the header")
         units = dict(zip(header, units_line)) if len(units_line) == len(header) else {}
         return cls({c: data[:, j] for j, c in enumerate(header)}, final, meta, units)
+
+
+class MemorySink:
+    """The loop's chunks kept in memory, as one :class:`Recording` (for library use and tests; a run
+    folder, :class:`~ratetable.loop.runfolder.RunRecorder`, keeps memory flat instead)."""
+
+    def __init__(self) -> None:
+        self._parts: list[list[np.ndarray]] = []
+        self.state = "new"
+
+    def begin(self, columns, info=None) -> None:
+        self.columns = [c for c, _ in columns]
+        self.units = {c: u for c, u in columns}
+        self.info = dict(info or {})
+        self.state = "running"
+
+    def append(self, arrays) -> None:
+        self._parts.append([np.array(a, dtype=float) for a in arrays])
+
+    def event(self, kind: str, t=None, **data) -> None:
+        self.info.setdefault("events", []).append({"kind": kind, "t": t, **data})
+
+    def close(self, state: str = "complete", **info) -> None:
+        self.state = state
+        self._final = info.get("final_state", {})
+        self._meta = dict(info.get("run", {}))
+
+    def result(self) -> Recording:
+        cols = self.columns
+        signals = {c: (np.concatenate([p[j] for p in self._parts]) if self._parts else np.empty(0))
+                   for j, c in enumerate(cols)}
+        return Recording(signals, dict(self._final), dict(self._meta), units=dict(self.units))

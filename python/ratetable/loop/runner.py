@@ -3,12 +3,20 @@
 Period ``k`` (``t_k`` the frame's time), in this order:
 
 1. ``source.read(block, i)``: the frame of sample ``k`` (readings, and the
-   truth when the source is a simulation) into row ``i`` of the frame block;
+   truth when the source is a simulation) into row ``i`` of the chunk's
+   frame block (about one second of table time per chunk);
 2. optional rate estimator: ``w_est = estimator(t_k, frame)``;
 3. ``v = controller.update(t_k, frame)``;
 4. ``source.write(v)``: the command held over the period (a simulated table
    integrates to ``t_{k+1}``; a real one sends it);
-5. record ``w_ref``, ``v_cmd`` and ``w_est`` of sample ``k``.
+5. record ``w_ref``, ``v_cmd`` and ``w_est`` of sample ``k``; a full chunk
+   goes to the recorder (a run folder on disk, or memory), so a run's
+   memory does not grow with its length.
+
+A stop request (:meth:`LoopRunner.request_stop`, e.g. Ctrl-C in ``ratetable
+run``) ends the run at the end of the current period, ``interrupted``, with
+everything recorded so far; an error in a period ends it ``failed`` with
+the periods before it recorded, and is raised.
 
 The loop knows nothing of FMUs, solvers or sockets: it sees the source's
 lifecycle (:mod:`ratetable.source.base`) and its declared channels.  The
@@ -27,7 +35,6 @@ import numpy as np
 
 from ratetable.errors import ConfigError
 from ratetable.loop.protocol import Controller
-from ratetable.loop.recorder import Recording
 from ratetable.source.base import FrameBlock, TableSource
 
 __all__ = ["LoopRunner", "Estimator"]
@@ -68,43 +75,88 @@ class LoopRunner:
         self.estimator, self.progress = estimator, progress
 
     # -----------------------------------------------------------------------------------
-    def run(self, duration: float) -> Recording:
-        """Open the source, reset controller and estimator, run ``round(duration / dt)`` periods, stop."""
+    def request_stop(self) -> None:
+        """Stop the running run at the end of the current period (e.g. from a SIGINT handler)."""
+        self._stop[0] = True
+
+    def run(self, duration: float, recorder=None, *, chunk: int | None = None):
+        """Open the source, reset controller and estimator, run ``round(duration / dt)`` periods, stop.
+
+        Parameters
+        ----------
+        duration : table time [s].
+        recorder : where the frames go, chunk by chunk: a
+            :class:`~ratetable.loop.runfolder.RunRecorder` (a run folder on disk, memory flat), or
+            None for an in-memory :class:`~ratetable.loop.recorder.MemorySink`.
+        chunk : frames per chunk (default: one second of table time).
+
+        Returns
+        -------
+        ``recorder.result()``: the :class:`~ratetable.loop.recorder.Recording` of an in-memory sink,
+        the :class:`~ratetable.loop.runfolder.RunFolder` of a run folder.  A run stopped by
+        :meth:`request_stop` ends ``interrupted`` with the periods done; an error ends it ``failed``
+        (the frames before it kept) and is raised.
+        """
+        from ratetable.loop.recorder import MemorySink
+
         n = int(round(duration / self.dt))
         if n < 1:
             raise ConfigError(f"run duration {duration!r} s is shorter than one loop period {self.dt!r} s")
         src, dt = self.source, self.dt
+        sink = recorder if recorder is not None else MemorySink()
+        rows = int(chunk) if chunk is not None else max(1, int(round(1.0 / dt)))
         src.open(dt, n)
         self.controller.reset()
         reset_estimator = getattr(self.estimator, "reset", None)
         if callable(reset_estimator):
             reset_estimator()
-        block = FrameBlock(src.channels, n)
-        w_ref = np.full(n, np.nan)
-        v_cmd = np.zeros(n)
-        w_est = np.full(n, np.nan) if self.estimator is not None else None
+        has_est = self.estimator is not None
+        columns = [("t", "s")] + [(c.name, c.unit) for c in src.channels] + [("w_ref", "rad/s"),
+                                                                            (src.command.name, src.command.unit)]
+        if has_est:
+            columns.append(("w_est", "rad/s"))
+        sink.begin(columns, {"source": src.describe(), "loop": {"rate_hz": 1.0 / dt, "planned": n}})
+        self._stop = [False]
         src.activate()
+        k, state, error = 0, "complete", None
         wall0 = time.perf_counter()
         try:
-            self._periods(n, block, w_ref, v_cmd, w_est)
+            while k < n:
+                m = min(rows, n - k)
+                block = FrameBlock(src.channels, m, k0=k)
+                w_ref, v_cmd = np.full(m, np.nan), np.zeros(m)
+                w_est = np.full(m, np.nan) if has_est else None
+                done, error = self._periods(m, block, w_ref, v_cmd, w_est, k, n)
+                cols = [block.data[:done, j] for j in range(block.data.shape[1])] + [w_ref[:done], v_cmd[:done]]
+                if has_est:
+                    cols.append(w_est[:done])
+                sink.append(cols)
+                k += done
+                if error is not None:
+                    state = "interrupted" if isinstance(error, KeyboardInterrupt) else "failed"
+                    break
+                if done < m:
+                    state = "interrupted"
+                    break
         finally:
             wall = time.perf_counter() - wall0
             src.stop()
-        info = src.describe()
-        signals = {"t": block.data[:, 0], "w_ref": w_ref, "v_cmd": v_cmd}
-        signals.update({name: block.data[:, j] for j, name in enumerate(block.names) if j})
-        if w_est is not None:
-            signals["w_est"] = w_est
-        units = {"t": "s", "w_ref": "rad/s", src.command.name: src.command.unit, "w_est": "rad/s"}
-        units.update({c.name: c.unit for c in src.channels})
-        final = info.pop("final_state", {})
-        sim = n * dt
-        meta = {"source": src.kind, "rate_hz": 1.0 / dt, "n_steps": n, "duration_s": sim, "wall_s": wall,
-                "steps_per_s": n / wall, "real_time_factor": sim / wall}
-        meta.update({k: v for k, v in info.items() if k not in ("kind", "state")})
-        return Recording(signals, final, meta, units=units)
+            info = src.describe()
+            final = info.pop("final_state", {})
+            sim = k * dt
+            meta = {"source": src.kind, "rate_hz": 1.0 / dt, "n_steps": k, "planned_steps": n, "duration_s": sim,
+                    "wall_s": wall, "steps_per_s": k / wall if wall > 0 else math.nan,
+                    "real_time_factor": sim / wall if wall > 0 else math.nan, "state": state}
+            meta.update({kk: v for kk, v in info.items() if kk not in ("kind", "state", "channels")})
+            if error is not None and state == "failed":
+                meta["error"] = f"{type(error).__name__}: {error}"
+            sink.close(state, rows=k, planned=n, final_state=final, run=meta)
+        if error is not None and not isinstance(error, KeyboardInterrupt):
+            raise error
+        return sink.result()
 
-    def _periods(self, n, block, w_ref, v_cmd, w_est) -> None:
+    def _periods(self, m, block, w_ref, v_cmd, w_est, k0, n):
+        """Periods ``k0 .. k0 + m - 1`` into the chunk; returns (periods done, the exception that ended it)."""
         read, write = self.source.read, self.source.write
         update, ctrl = self.controller.update, self.controller
         est = self.estimator
@@ -112,16 +164,24 @@ class LoopRunner:
         data = block.data
         prog = self.progress
         nan = math.nan
-        for k in range(n):
-            read(block, k)
-            row = data[k].tolist()
-            tk = row[0]
-            meas = dict(zip(names, row))
-            if est is not None:
-                meas["w_est"] = w_est[k] = est(tk, meas)
-            v = update(tk, meas)
-            write(v)
-            v_cmd[k] = v
-            w_ref[k] = getattr(ctrl, "w_ref", nan)
-            if prog is not None and k % 1000 == 0:
-                prog(k, n)
+        stop = self._stop
+        i = 0
+        try:
+            for i in range(m):
+                if stop[0]:
+                    return i, None
+                read(block, i)
+                row = data[i].tolist()
+                tk = row[0]
+                meas = dict(zip(names, row))
+                if est is not None:
+                    meas["w_est"] = w_est[i] = est(tk, meas)
+                v = update(tk, meas)
+                write(v)
+                v_cmd[i] = v
+                w_ref[i] = getattr(ctrl, "w_ref", nan)
+                if prog is not None and (k0 + i) % 1000 == 0:
+                    prog(k0 + i, n)
+        except BaseException as exc:  # noqa: BLE001 - handed back: the runner keeps the frames before it
+            return i, exc
+        return m, None

@@ -56,8 +56,9 @@ DISTURBANCE_INPUT = "tau_dist"
 class NoiseSource(Protocol):
     """Virtual-sensor errors of a run: FMU noise inputs per sample and per-run parameter draws.
 
-    Either in one block (``block(n) -> array (n, 4)``, when the noise does
-    not depend on the motion -- fastest), or per step (``sample(k, phi) -> 4
+    Either in blocks (``block(start, n) -> array (n, 4)`` for samples
+    ``start .. start + n - 1``, when the noise does not depend on the motion
+    -- fastest; asked for chunk by chunk, so memory stays flat), or per step (``sample(k, phi) -> 4
     floats``, when it depends on the true angle, e.g. encoder quantisation).
     ``parameters()`` returns the per-run FMU parameter draws (biases, scale
     factors), applied before the run.
@@ -72,8 +73,8 @@ class NoiseSource(Protocol):
     def parameters(self) -> Mapping[str, float]:
         """Per-run FMU parameter values (e.g. ``{"b_g": ..., "M_g": ...}``)."""
 
-    def block(self, n: int) -> np.ndarray:
-        """Noise inputs of all ``n`` samples, shape ``(n, 4)``, order :data:`NOISE_INPUTS`."""
+    def block(self, start: int, n: int) -> np.ndarray:
+        """Noise inputs of samples ``start .. start + n - 1``, shape ``(n, 4)``, order :data:`NOISE_INPUTS`."""
 
     def sample(self, k: int, phi: float) -> Sequence[float]:
         """Noise inputs of sample ``k`` given the true angle ``phi`` [rad]."""
@@ -168,15 +169,9 @@ class FmuTable(TableSource):
             raise ConfigError(f"a simulated table needs the number of periods of the run, got {n!r}")
         p = self.plant
         params = dict(self.parameters)
-        self._noise_block = None
         if self.noise is not None:
             self.noise.reset(n, dt)
             params.update(self.noise.parameters())
-            if not self.noise.per_step:
-                blk = np.asarray(self.noise.block(n), dtype=float)
-                if blk.shape != (n, len(NOISE_INPUTS)):
-                    raise ConfigError(f"noise block has shape {blk.shape}, expected {(n, len(NOISE_INPUTS))}")
-                self._noise_block = blk
         p.reset(params)
         self._run_params = params
         if self._iphi is False:
@@ -184,12 +179,9 @@ class FmuTable(TableSource):
         if self.noise is not None and self.noise.per_step and self._iphi is None and "phi" not in self._outputs:
             raise FmuError(f"{p.fmu.path.name}: per-step sensor noise needs the true angle output 'phi'")
         self._w0 = float(p.get("w")["w"]) if "w" in self._outputs else 0.0
-        t = np.arange(n) * dt
-        if callable(self.tau_dist):
-            self._tau = [float(self.tau_dist(tk)) for tk in t]
-        else:
-            self._tau = [float(self.tau_dist)] * n
-        self._t = t
+        self._tau0 = 0.0 if callable(self.tau_dist) else float(self.tau_dist)
+        self._tau: list[float] = []
+        self._k0 = 0
         self._n = n
         self._k = 0
         self._blk = None
@@ -228,7 +220,7 @@ class FmuTable(TableSource):
         self._nsub = solver.substeps(self.dt)
         self._hold = (ctypes.c_double * len(self._hold_names))()
         if self._has_tau:
-            self._hold[1] = self._tau[0]
+            self._hold[1] = self._tau0
         self._tau_varies = self._has_tau and callable(self.tau_dist)
         self._hold_ptr = ctypes.addressof(self._hold)
         c.n_rhs = 0
@@ -247,12 +239,19 @@ class FmuTable(TableSource):
             raise ConfigError(f"frame block holds samples {k0}..{k0 + rows - 1}; the next sample is {self._k}")
         m = max(0, min(rows, self._n - k0))
         d = block.data
-        d[:m, 0] = self._t[k0:k0 + m]
-        if self._noise_block is not None:
+        t = np.arange(k0, k0 + m) * self.dt  # t_k = k dt exactly, not accumulated
+        d[:m, 0] = t
+        if self.noise is not None and not self.noise.per_step:
+            blk = np.asarray(self.noise.block(k0, m), dtype=float)
+            if blk.shape != (m, len(NOISE_INPUTS)):
+                raise ConfigError(f"noise block has shape {blk.shape}, expected {(m, len(NOISE_INPUTS))}")
             j = self._col_noise
-            d[:m, j:j + len(NOISE_INPUTS)] = self._noise_block[k0:k0 + m]
+            d[:m, j:j + len(NOISE_INPUTS)] = blk
         if self._has_tau:
-            d[:m, -1] = self._tau[k0:k0 + m]
+            self._tau = [float(self.tau_dist(tk)) for tk in t.tolist()] if callable(self.tau_dist) \
+                else [self._tau0] * m
+            self._k0 = k0
+            d[:m, -1] = self._tau
         self._blk = block
         self._base, self._stride = d.ctypes.data, d.strides[0]
 
@@ -299,7 +298,7 @@ class FmuTable(TableSource):
         p = self.plant
         vals = {COMMAND_INPUT: float(v_cmd)}
         if self._has_tau:
-            vals[DISTURBANCE_INPUT] = self._tau[k]
+            vals[DISTURBANCE_INPUT] = self._tau[k - self._k0]
         p.set_inputs(vals)
         p.advance_to((k + 1) * self.dt, dt_nominal=self.dt)  # t_{k+1} = (k+1) dt exactly, not accumulated
         self._k = k + 1
@@ -309,7 +308,7 @@ class FmuTable(TableSource):
         h = self._hold
         h[0] = v_cmd
         if self._tau_varies:
-            h[1] = self._tau[k]
+            h[1] = self._tau[k - self._k0]
         if self._rt_advance(self._cref, self._hold_ptr, (k + 1) * self.dt, self._nsub):
             raise self._ctx.error(f" (period {k})")
         self._k = k + 1

@@ -8,8 +8,9 @@ quantisation of the reading), so it is produced per step.  Calling
 more than the whole rest of a 1 ms period; :class:`SensorNoise` therefore
 evaluates the same model in two parts:
 
-* up front, for every law index ``i`` of the angular law (default law,
-  sector laws), the unquantised errors ``e_i[k]`` of all steps, by calling
+* chunk by chunk (:data:`CHUNK` samples at a time, so memory does not grow
+  with the run), for every law index ``i`` of the angular law (default law,
+  sector laws), the unquantised errors ``e_i[k]`` of the chunk's steps, by calling
   ``SensorRun.encoder_noise`` vectorised with quantum 0 and an angle inside
   that sector (the draws are keyed by seed, sensor role and step, not by
   grade, so they are the same draws);
@@ -33,6 +34,8 @@ from ratetable.errors import ConfigError
 __all__ = ["SensorNoise", "make_suite"]
 
 TWO_PI = 2.0 * math.pi
+#: Samples of noise generated and held at a time (memory flat over a run of any length).
+CHUNK = 8192
 
 
 def make_suite(T0: float, gyro: str, acc_t: str, acc_c: str, encoder: str):
@@ -75,8 +78,7 @@ class SensorNoise:
         if abs(dt - self.suite.T0) > 1e-12 * dt:
             raise ConfigError(f"sensor suite T0 = {self.suite.T0!r} s differs from the loop period {dt!r} s")
         self.run = SensorRun(self.suite, seed=self.seed)
-        batch = self.run.noise_batch(n)
-        self._g, self._t, self._c = (batch[k].tolist() for k in ("n_gyro", "n_at", "n_ac"))
+        self._n = int(n)
         enc = self.suite.encoder
         law = enc.random_law
         self._q = float(enc.quantum)
@@ -84,23 +86,32 @@ class SensorNoise:
         self._law = law
         self._sectors = [(s.lo, s.hi) for s in law.sectors]
         # unquantised errors per law index, from the same draws
-        run0 = SensorRun(SensorSuite(T0=self.suite.T0, gyro=self.suite.gyro, acc_t=self.suite.acc_t,
-                                     acc_c=self.suite.acc_c, encoder=dataclasses.replace(enc, quantum=0.0)),
-                         seed=self.seed)
+        self._run0 = SensorRun(SensorSuite(T0=self.suite.T0, gyro=self.suite.gyro, acc_t=self.suite.acc_t,
+                                           acc_c=self.suite.acc_c, encoder=dataclasses.replace(enc, quantum=0.0)),
+                               seed=self.seed)
         # one angle per law index where that law holds: a sector's own edges and midpoint first
         # (a sector narrower than the grid is still found), then a 0.05 deg grid
         grid = np.linspace(0.0, TWO_PI, 7200, endpoint=False)
         own = [np.array([lo, lo + ((hi - lo) % TWO_PI) / 2]) for lo, hi in self._sectors]
-        steps = np.arange(n)
-        self._e: list[list[float] | None] = []
+        self._phi_i: list[float | None] = []
         for i in range(len(self._sectors) + 1):
             cand = np.concatenate([own[i - 1], grid]) if i else grid
             where = np.flatnonzero(law.index(cand) == i)
-            if where.size == 0:
-                self._e.append(None)  # law never selected (sector shadowed by earlier ones)
-                continue
-            phi_i = float(cand[where[0]])
-            self._e.append(np.asarray(run0.encoder_noise(steps, np.full(n, phi_i))).tolist())
+            # None: law never selected (sector shadowed by earlier ones)
+            self._phi_i.append(float(cand[where[0]]) if where.size else None)
+        self._c0 = self._c1 = 0  # samples [c0, c1) cached
+        self._chunk(0)
+
+    def _chunk(self, k: int) -> None:
+        """Cache the noise of the block of CHUNK samples holding sample ``k`` (memory flat over a run)."""
+        c0 = (k // CHUNK) * CHUNK
+        m = max(0, min(CHUNK, self._n - c0))
+        batch = self.run.noise_batch(m, start=c0)
+        self._g, self._t, self._c = (batch[key].tolist() for key in ("n_gyro", "n_at", "n_ac"))
+        steps = np.arange(c0, c0 + m)
+        self._e = [None if phi is None else np.asarray(self._run0.encoder_noise(steps, np.full(m, phi))).tolist()
+                   for phi in self._phi_i]
+        self._c0, self._c1 = c0, c0 + m
 
     def parameters(self) -> Mapping[str, float]:
         """The run's FMU parameter draws (biases, scale factors, encoder harmonics)."""
@@ -108,12 +119,14 @@ class SensorNoise:
             raise ConfigError("SensorNoise.parameters() before reset()")
         return dict(self.run.params)
 
-    def block(self, n: int) -> np.ndarray:
+    def block(self, start: int, n: int) -> np.ndarray:
         raise ConfigError("SensorNoise is per-step (the encoder noise depends on the angle)")
 
     def encoder(self, k: int, phi: float) -> float:
         """n_enc [rad] of step ``k`` at true angle ``phi`` [rad]."""
-        e = self._e[self._law.index_of(phi)][k]
+        if not self._c0 <= k < self._c1:
+            self._chunk(k)
+        e = self._e[self._law.index_of(phi)][k - self._c0]
         q = self._q
         if q <= 0.0:
             return e
@@ -130,4 +143,6 @@ class SensorNoise:
         if self.exact:
             d = self.run.noise(k, phi)
             return d["n_enc"], d["n_gyro"], d["n_at"], d["n_ac"]
-        return self.encoder(k, phi), self._g[k], self._t[k], self._c[k]
+        n_enc = self.encoder(k, phi)  # (re)fills the chunk holding k
+        j = k - self._c0
+        return n_enc, self._g[j], self._t[j], self._c[j]
