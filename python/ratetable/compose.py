@@ -260,25 +260,91 @@ def _json_safe(x):
     return x
 
 
+def _run_meta(cfg: RunConfig, run: Run) -> dict:
+    """What the run folder's meta.json says before the first frame: config, versions, FMU, seeds."""
+    import hashlib
+    from importlib import metadata
+
+    import ratetable
+
+    versions = {"ratetable": ratetable.__version__, "python": sys.version.split()[0]}
+    for pkg in ("numpy", "scipy", "fmpy", "casadi", "control", "pyarrow"):
+        try:
+            versions[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            versions[pkg] = None
+    meta: dict = {"name": cfg.run["name"], "config_file": cfg.origin, "config": cfg.to_dict(),
+                  "versions": versions, "sensor_seed": cfg.sensors["seed"] if cfg.sensors["enabled"] else None,
+                  "duration_s": run.duration}
+    fmu = getattr(getattr(run.source, "plant", None), "fmu", None)
+    if fmu is not None:
+        h = hashlib.sha256(Path(fmu.path).read_bytes()).hexdigest()
+        meta["fmu"] = {"path": str(fmu.path), "sha256": h, "model": fmu.md.modelName,
+                       "description": fmu.md.description}
+    return meta
+
+
+class _StopOnSigint:
+    """While active, the first Ctrl-C asks the runner to stop at the end of the period; a second one
+    interrupts at once (KeyboardInterrupt)."""
+
+    def __init__(self, runner, stream):
+        self.runner, self.stream, self.hits = runner, stream, 0
+
+    def __enter__(self):
+        import signal
+        import threading
+
+        self._old = None
+        if threading.current_thread() is threading.main_thread():
+            self._old = signal.signal(signal.SIGINT, self._handler)
+        return self
+
+    def _handler(self, signum, frame):
+        self.hits += 1
+        if self.hits > 1:
+            raise KeyboardInterrupt
+        print("\ninterrupt: stopping at the end of this period (Ctrl-C again to stop at once)", file=sys.stderr)
+        self.runner.request_stop()
+
+    def __exit__(self, *exc):
+        import signal
+
+        if self._old is not None:
+            signal.signal(signal.SIGINT, self._old)
+
+
 def run_job(cfg: RunConfig, out: str | Path | None = None, *, plots: bool | None = None,
             progress: bool = True, fmu_path: str | Path | None = None,
             stream: TextIO | None = None) -> JobResult:
-    """Run a config and write its run folder; print the summary to ``stream`` (default stdout).
+    """Run a config, streaming its run folder; then summarise, export and plot it; print the summary.
+
+    The run folder is created before the first period; ``meta.json`` and
+    ``config.toml`` are written first, the frames as the run goes
+    (:mod:`ratetable.loop.runfolder`).  Ctrl-C stops the run at the end of
+    the current period: the folder is marked ``interrupted``, the summary of
+    the part run is written, and ``JobResult.summary["state"]`` says so (the
+    CLI exits 130).
 
     Parameters
     ----------
     cfg : the validated config.
     out : parent of the run folder (default ``[run] out``).
     plots : override ``[run] plots``.
-    progress : show the tqdm progress bar (on stderr).
+    progress : show progress bars (on stderr).
     fmu_path : table FMU (default: ``[source] fmu``, else ratetable's own).
     """
     from tqdm import tqdm
 
+    from ratetable.loop.recorder import export_csv
+    from ratetable.loop.runfolder import RunRecorder
     from ratetable.report.summary import format_summary, summarise
 
     stream = stream if stream is not None else sys.stdout
     wall0 = time.perf_counter()
+    parent = Path(out if out is not None else cfg.run["out"])
+    if parent.exists() and not parent.is_dir():
+        raise ConfigError(f"output folder {str(parent)!r} is a file, not a folder")
     bar = tqdm(total=1, unit="step", unit_scale=True, desc=cfg.run["name"], disable=not progress,
                file=sys.stderr, leave=False)
 
@@ -287,30 +353,53 @@ def run_job(cfg: RunConfig, out: str | Path | None = None, *, plots: bool | None
             bar.reset(total=n)
         bar.update(k - bar.n)
 
+    fusion_stats = None
     try:
         with build_run(cfg, fmu_path=fmu_path, progress=tick) as run:
-            rec = run.execute()
-            fusion_stats = run.estimator.stats() if run.estimator is not None else None
+            run_dir = make_run_dir(parent, cfg.run["name"])
+            stamp = datetime.now(timezone.utc).isoformat(timespec="seconds")
+            (run_dir / FILES[1]).write_text(dumps(cfg, header=f"resolved config of run {run_dir.name} ({stamp})\n"
+                                                              f"source: {cfg.origin}"))
+            recorder = RunRecorder(run_dir, _run_meta(cfg, run))
+            try:
+                with _StopOnSigint(run.runner, stream):
+                    folder = run.runner.run(run.duration, recorder)
+            except RateTableError as exc:  # the run failed in a period: say where its frames are
+                raise type(exc)(f"{exc}\n(the run failed after {recorder.rows} periods; they are kept in "
+                                f"{run_dir}, marked failed)") from exc
+            if run.estimator is not None:
+                fusion_stats = run.estimator.stats()
     finally:
         bar.close()
 
-    run_dir = make_run_dir(out if out is not None else cfg.run["out"], cfg.run["name"])
+    state = folder.state
     try:
-        summary, windows = summarise(rec, cfg, run_dir=run_dir, fusion_stats=fusion_stats)
-        rec.to_csv(run_dir / FILES[0])
-        stamp = datetime.now(timezone.utc).isoformat(timespec="seconds")
-        (run_dir / FILES[1]).write_text(dumps(cfg, header=f"resolved config of run {run_dir.name} ({stamp})\n"
-                                                          f"source: {cfg.origin}"))
+        summary, windows = summarise(folder, cfg, run_dir=run_dir, fusion_stats=fusion_stats)
+        files = [FILES[1], "meta.json", "frames.arrows", "events.jsonl", "status.json"]
+        starts = np.array([w["t_start"] for w in windows])
+        seg = {"segment": ("1", lambda b: (np.searchsorted(starts, b["t"], side="right") - 1).astype(float))}
+        n_rows = summary["n_steps"]
+        with tqdm(total=n_rows, unit="row", unit_scale=True, desc="recording.csv", disable=not progress,
+                  file=sys.stderr, leave=False) as wbar:
+            export_csv(folder, run_dir / FILES[0], extra=seg, progress=lambda d: wbar.update(d - wbar.n))
+        files.insert(0, FILES[0])
         do_plots = cfg.run["plots"] if plots is None else plots
-        plot_files: list[str] = []
-        if do_plots:
-            from ratetable.report.plots import plot_run
+        if do_plots and n_rows > 1:
+            from ratetable.report.plots import PLOTS, load_for_plots, plot_run
 
-            plot_files = [p.name for p in plot_run(rec, windows, run_dir, title=cfg.run["name"])]
-        summary["files"] = list(FILES) + plot_files
+            with tqdm(total=len(PLOTS), unit="plot", desc="plots", disable=not progress, file=sys.stderr,
+                      leave=False) as pbar:
+                rec = load_for_plots(folder)
+                files += [p.name for p in plot_run(rec, windows, run_dir, title=cfg.run["name"])]
+                pbar.update(len(PLOTS))
+        summary["files"] = files + [FILES[2]]
         summary["total_wall_s"] = time.perf_counter() - wall0
         (run_dir / FILES[2]).write_text(json.dumps(_json_safe(summary), indent=2) + "\n")
     except OSError as exc:
         raise RateTableError(f"writing the run folder {run_dir} failed: {exc}") from exc
     print(format_summary(summary), file=stream)
-    return JobResult(run_dir, summary, rec)
+    if state != "complete":
+        print(f"{state}: {summary['n_steps']} of {summary['planned_steps']} periods recorded; the run folder "
+              f"{run_dir} keeps them (frames.arrows, recording.csv) with the summary of the part run",
+              file=stream)
+    return JobResult(run_dir, summary, folder)

@@ -34,5 +34,5 @@ def run(args) -> int:
     if args.print_config:
         print(demo_text(), end="")
         return 0
-    run_job(load_demo(), args.out, plots=False if args.no_plots else None, progress=not args.no_progress)
-    return 0
+    res = run_job(load_demo(), args.out, plots=False if args.no_plots else None, progress=not args.no_progress)
+    return 130 if res.summary["state"] == "interrupted" else 0

@@ -23,6 +23,6 @@ def run(args) -> int:
     from ratetable.config.loader import load_config
     from ratetable.compose import run_job
 
-    run_job(load_config(args.config), args.out, plots=False if args.no_plots else None,
-            progress=not args.no_progress)
-    return 0
+    res = run_job(load_config(args.config), args.out, plots=False if args.no_plots else None,
+                  progress=not args.no_progress)
+    return 130 if res.summary["state"] == "interrupted" else 0

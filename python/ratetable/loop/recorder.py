@@ -24,7 +24,7 @@ import numpy as np
 
 from ratetable.errors import ConfigError
 
-__all__ = ["Recording", "MemorySink", "UNITS", "COLUMNS"]
+__all__ = ["Recording", "MemorySink", "export_csv", "UNITS", "COLUMNS"]
 
 #: Unit of every recorded column.
 UNITS = {
@@ -125,9 +125,16 @@ class Recording:
                 break
         if header is None:
             raise ConfigError(f"{path}: no header line in the recording")
-        data = np.loadtxt(path, delimiter=",", skiprows=n_comment + 1, ndmin=2)
+        try:
+            data = np.loadtxt(path, delimiter=",", skiprows=n_comment + 1, ndmin=2)
+        except ValueError as exc:  # a row cut short (the writer was killed) or not numbers
+            raise ConfigError(f"{path}: not a complete recording: {str(exc)[:200]}") from None
         if data.shape[1] != len(header):
             raise ConfigError(f"{path}: {data.shape[1]} values per row but {len(header)} columns in the header")
+        n_meta = meta.get("n_steps")
+        if isinstance(n_meta, int) and data.shape[0] != n_meta:
+            raise ConfigError(f"{path}: {data.shape[0]} rows but its metadata says n_steps: {n_meta}; the file is "
+                              f"truncated (read the run folder's frames.arrows for what was recorded)")
         units = dict(zip(header, units_line)) if len(units_line) == len(header) else {}
         return cls({c: data[:, j] for j, c in enumerate(header)}, final, meta, units)
 
@@ -162,3 +169,43 @@ class MemorySink:
         signals = {c: (np.concatenate([p[j] for p in self._parts]) if self._parts else np.empty(0))
                    for j, c in enumerate(cols)}
         return Recording(signals, dict(self._final), dict(self._meta), units=dict(self.units))
+
+
+def export_csv(folder, path: str | Path, *, columns=None, extra=None, progress=None) -> Path:
+    """Write a run folder's frames as a ``recording.csv`` (format above), chunk by chunk.
+
+    Parameters
+    ----------
+    folder : :class:`~ratetable.loop.runfolder.RunFolder`.
+    path : the CSV (written to ``<path>.part`` and renamed when complete, so a CSV is never half).
+    extra : optional ``{name: (unit, function(batch) -> array)}`` columns (e.g. the segment index).
+    progress : optional callable ``(rows_done)`` after each chunk.
+    """
+    path = Path(path)
+    st = folder.status
+    meta = dict(st.get("run", {}))
+    units = folder.units
+    cols = list(columns or folder.columns)
+    extra = dict(extra or {})
+    order = [c for c in COLUMNS if c in cols or c in extra] + [c for c in cols if c not in UNITS] \
+        + [c for c in extra if c not in UNITS]
+    head = ["ratetable closed-loop recording (one row per sample; see docs/closed_loop.md)"]
+    head += [f"{k}: {json.dumps(v)}" for k, v in meta.items()]
+    head.append("final_state: " + json.dumps(st.get("final_state", {})))
+    head.append("units: " + ",".join(units.get(c) or (extra[c][0] if c in extra else UNITS.get(c, "?"))
+                                      for c in order))
+    tmp = path.with_name(path.name + ".part")
+    done = 0
+    with open(tmp, "w") as fh:
+        for h in head:
+            fh.write(f"# {h}\n")
+        fh.write(",".join(order) + "\n")
+        for b in folder.batches():
+            for name, (_, fn) in extra.items():
+                b[name] = fn(b)
+            np.savetxt(fh, np.column_stack([b[c] for c in order]), delimiter=",", fmt="%.17g")
+            done += len(b["t"])
+            if progress is not None:
+                progress(done)
+    tmp.replace(path)
+    return path

@@ -21,7 +21,12 @@ import numpy as np
 from ratetable._plotting import pyplot, save_figure
 from ratetable.units import rads_to_dph, rads_to_dps
 
-__all__ = ["plot_run", "PLOTS"]
+__all__ = ["plot_run", "load_for_plots", "PLOTS", "MAX_POINTS"]
+
+#: Points per curve at most; a longer run is plotted as means over consecutive samples.
+MAX_POINTS = 200_000
+#: Columns the plots use.
+PLOT_COLUMNS = ("t", "w_ref", "w", "gyro_w", "w_est", "v_cmd", "i_motor")
 
 #: File names written by :func:`plot_run`.
 PLOTS = ("rate.png", "rate_error.png", "electrical.png")
@@ -32,12 +37,37 @@ def _marks(ax, windows: Sequence[dict]) -> None:
         ax.axvline(w["t_start"], color="0.8", lw=0.8, zorder=0)
 
 
+def load_for_plots(folder, max_points: int = MAX_POINTS):
+    """The columns the plots need from a run folder, chunk by chunk, as a Recording of at most
+    ``max_points`` rows: every sample when the run is short enough, else means over ``s`` consecutive
+    samples (``rec.meta["plot_decimation"] = s``).  Memory is bounded whatever the run's length."""
+    from ratetable.loop.recorder import Recording
+
+    cols = [c for c in PLOT_COLUMNS if c in folder.columns]
+    n = int(folder.status.get("rows") or folder.rows)
+    step = max(1, -(-n // max_points))
+    parts: dict[str, list[np.ndarray]] = {c: [] for c in cols}
+    carry: dict[str, np.ndarray] = {c: np.empty(0) for c in cols}
+    for b in folder.batches():
+        for c in cols:
+            x = np.concatenate([carry[c], b[c]]) if carry[c].size else b[c]
+            whole = (x.size // step) * step
+            if whole:
+                parts[c].append(x[:whole].reshape(-1, step).mean(axis=1) if step > 1 else x[:whole].copy())
+            carry[c] = x[whole:]
+    sig = {c: (np.concatenate(v) if v else np.empty(0)) for c, v in parts.items()}
+    return Recording(sig, {}, {"plot_decimation": step}, units=folder.units)
+
+
 def plot_run(rec, windows: Sequence[dict], folder: str | Path, title: str = "") -> list[Path]:
     """Write :data:`PLOTS` into ``folder``; returns their paths."""
     plt = pyplot()
     folder = Path(folder)
     t = rec["t"]
     paths = []
+    dec = int(rec.meta.get("plot_decimation", 1))
+    if dec > 1:  # a long run: the curves are means over dec consecutive samples, said in every title
+        title = f"{title} (means over {dec} samples)".strip()
 
     fig, ax = plt.subplots(figsize=(9, 4.5))
     ax.plot(t, rads_to_dps(rec["gyro_w"]), lw=0.5, color="tab:orange", alpha=0.7, label="gyro_w (measured)")

@@ -27,7 +27,7 @@ import numpy as np
 
 from ratetable.units import rads_to_dph
 
-__all__ = ["segment_windows", "segment_stats", "format_summary", "summarise", "fusion_summary"]
+__all__ = ["segment_windows", "segment_stats", "SegmentAccumulator", "format_summary", "summarise"]
 
 
 def segment_windows(cfg, duration: float) -> list[dict]:
@@ -45,13 +45,76 @@ def segment_windows(cfg, duration: float) -> list[dict]:
     return out
 
 
-def _stats(x: np.ndarray, prefix: str) -> dict:
-    if x.size == 0:
-        return {f"{prefix}_mean_rad_s": None, f"{prefix}_std_rad_s": None, f"{prefix}_mean_dph": None,
-                f"{prefix}_std_dph": None}
-    m, s = float(np.mean(x)), float(np.std(x, ddof=1)) if x.size > 1 else 0.0
-    return {f"{prefix}_mean_rad_s": m, f"{prefix}_std_rad_s": s,
-            f"{prefix}_mean_dph": rads_to_dph(m), f"{prefix}_std_dph": rads_to_dph(s)}
+class _Acc:
+    """Count, mean, sum of squared deviations and max |x| of a stream of batches (Chan's merge)."""
+
+    __slots__ = ("n", "mean", "m2", "max_abs")
+
+    def __init__(self) -> None:
+        self.n, self.mean, self.m2, self.max_abs = 0, 0.0, 0.0, 0.0
+
+    def add(self, x: np.ndarray) -> None:
+        nb = x.size
+        if nb == 0:
+            return
+        mb = float(np.mean(x))
+        m2b = float(np.sum((x - mb) ** 2))
+        n = self.n + nb
+        d = mb - self.mean
+        # mean = mean_a + d n_b / n;  M2 = M2_a + M2_b + d^2 n_a n_b / n
+        self.mean += d * nb / n
+        self.m2 += m2b + d * d * self.n * nb / n
+        self.n = n
+        self.max_abs = max(self.max_abs, float(np.max(np.abs(x))))
+
+    def stats(self, prefix: str) -> dict:
+        if self.n == 0:
+            return {f"{prefix}_mean_rad_s": None, f"{prefix}_std_rad_s": None, f"{prefix}_mean_dph": None,
+                    f"{prefix}_std_dph": None}
+        m = self.mean
+        sd = math.sqrt(self.m2 / (self.n - 1)) if self.n > 1 else 0.0
+        return {f"{prefix}_mean_rad_s": m, f"{prefix}_std_rad_s": sd,
+                f"{prefix}_mean_dph": rads_to_dph(m), f"{prefix}_std_dph": rads_to_dph(sd)}
+
+
+class SegmentAccumulator:
+    """Per-window statistics of ``w - w_ref``, ``gyro_w - w_ref`` and ``w_est - w_ref`` over batches."""
+
+    def __init__(self, windows: Sequence[dict]):
+        self.windows = list(windows)
+        self._acc = [{k: _Acc() for k in ("err", "gyro_err", "est_err")} for _ in self.windows]
+        self.truth = self.est = False
+
+    def add(self, t, w, w_ref, gyro_w, w_est=None) -> None:
+        self.truth |= w is not None
+        self.est |= w_est is not None
+        e = None if w is None else w - w_ref
+        eg = gyro_w - w_ref
+        ee = None if w_est is None else w_est - w_ref
+        for win, acc in zip(self.windows, self._acc):
+            t0 = win["t_start"] + win["settle"]
+            m = (t >= t0) & (t < win["t_end"])
+            if not m.any():
+                continue
+            if e is not None:
+                acc["err"].add(e[m])
+            acc["gyro_err"].add(eg[m])
+            if ee is not None:
+                acc["est_err"].add(ee[m])
+
+    def rows(self) -> list[dict]:
+        out = []
+        for win, acc in zip(self.windows, self._acc):
+            row = dict(win, settled_from=win["t_start"] + win["settle"], n=acc["gyro_err"].n)
+            row.update(acc["err"].stats("err"))
+            row.update(acc["gyro_err"].stats("gyro_err"))
+            if self.est:
+                row.update(acc["est_err"].stats("est_err"))
+            mx = acc["err"].max_abs if acc["err"].n else None
+            row["err_max_abs_rad_s"] = mx
+            row["err_max_abs_dph"] = None if mx is None else rads_to_dph(mx)
+            out.append(row)
+        return out
 
 
 def segment_stats(t: np.ndarray, w: np.ndarray | None, w_ref: np.ndarray, gyro_w: np.ndarray,
@@ -69,69 +132,84 @@ def segment_stats(t: np.ndarray, w: np.ndarray | None, w_ref: np.ndarray, gyro_w
     One dict per window: the window, ``n`` settled samples and mean/std of
     ``w - w_ref`` (``err_*``) and ``gyro_w - w_ref`` (``gyro_err_*``), plus
     ``err_max_abs_*`` over the settled part; with ``w_est`` also mean/std of
-    ``w_est - w_ref`` (``est_err_*``).
+    ``w_est - w_ref`` (``est_err_*``).  Computed as :class:`SegmentAccumulator`
+    does over a run folder's chunks.
     """
-    rows = []
-    e = None if w is None else w - w_ref
-    eg = gyro_w - w_ref
-    ee = None if w_est is None else w_est - w_ref
-    for win in windows:
-        t0 = win["t_start"] + win["settle"]
-        m = (t >= t0) & (t < win["t_end"])
-        row = dict(win, settled_from=t0, n=int(m.sum()))
-        row.update(_stats(e[m] if e is not None else np.empty(0), "err"))
-        row.update(_stats(eg[m], "gyro_err"))
-        if ee is not None:
-            row.update(_stats(ee[m], "est_err"))
-        mx = float(np.max(np.abs(e[m]))) if (e is not None and m.any()) else None
-        row["err_max_abs_rad_s"] = mx
-        row["err_max_abs_dph"] = None if mx is None else rads_to_dph(mx)
-        rows.append(row)
-    return rows
+    acc = SegmentAccumulator(windows)
+    acc.add(np.asarray(t), w, w_ref, gyro_w, w_est)
+    return acc.rows()
 
 
 def _f(x, fmt: str) -> str:
     return "-" if x is None or (isinstance(x, float) and math.isnan(x)) else format(x, fmt)
 
 
-def fusion_summary(stats: dict | None, rec) -> dict:
-    """The fused estimator's counts (its ``stats()``) and, with the truth, its error ``w_est - w`` beside the
-    gyro's (from sample 1)."""
-    out = dict(stats or {})
-    for name, col in (("est", "w_est"), ("gyro", "gyro_w")):
-        rms = None
-        if rec.has("w") and rec.has(col):
-            e = (rec[col] - rec["w"])[1:]
-            rms = float(np.sqrt(np.mean(e * e))) if e.size else None
-        out[f"{name}_err_rms_rad_s"] = rms
-        out[f"{name}_err_rms_dph"] = None if rms is None else rads_to_dph(rms)
-    return out
+def _batches(rec):
+    """Batches ``{column: array}`` of a Recording (one) or a RunFolder (its chunks)."""
+    if hasattr(rec, "batches"):
+        yield from rec.batches()
+    else:
+        yield rec.signals
 
 
 def summarise(rec, cfg, *, run_dir=None, fusion_stats: dict | None = None) -> tuple[dict, list[dict]]:
     """The run's summary (summary.json, without ``files``/``total_wall_s``) and its segment windows.
 
-    Adds the ``segment`` column (index of each sample's window) to ``rec``.
+    ``rec`` is a :class:`~ratetable.loop.recorder.Recording` or a
+    :class:`~ratetable.loop.runfolder.RunFolder`; a folder is read chunk by
+    chunk, so memory does not grow with the run.  A Recording gets the
+    ``segment`` column (index of each sample's window).
     """
-    m = rec.meta
+    if hasattr(rec, "batches"):
+        st = rec.status
+        m = dict(st.get("run", {}))
+        final = st.get("final_state", {})
+        units = rec.units
+        cols = rec.columns
+        m.setdefault("state", rec.state)
+    else:
+        m, final, units, cols = rec.meta, rec.final_state, None, rec.columns
     windows = segment_windows(cfg, m["duration_s"])
-    starts = np.array([w["t_start"] for w in windows])
-    rec.signals["segment"] = (np.searchsorted(starts, rec.t, side="right") - 1).astype(float)
-    rec.units.setdefault("segment", "1")
-    seg_rows = segment_stats(rec.t, rec["w"] if rec.has("w") else None, rec["w_ref"], rec["gyro_w"], windows,
-                             w_est=rec["w_est"] if rec.has("w_est") else None)
+    acc = SegmentAccumulator(windows)
+    sq = {"est": [0.0, 0], "gyro": [0.0, 0]}
+    first = True
+    truth = est = False
+    for b in _batches(rec):
+        t = b["t"]
+        w = b.get("w")
+        truth |= w is not None
+        est |= "w_est" in b
+        acc.add(t, w, b["w_ref"], b["gyro_w"], b.get("w_est"))
+        if w is not None:
+            for name, col in (("est", "w_est"), ("gyro", "gyro_w")):
+                if col in b:
+                    e = (b[col] - w)[1:] if first else b[col] - w  # from sample 1
+                    sq[name][0] += float(np.dot(e, e))
+                    sq[name][1] += e.size
+        first = False
+    if not hasattr(rec, "batches"):
+        starts = np.array([w["t_start"] for w in windows])
+        rec.signals["segment"] = (np.searchsorted(starts, rec.t, side="right") - 1).astype(float)
+        rec.units.setdefault("segment", "1")
+        units = {k: rec.unit(k) for k in rec.columns}
     summary = {
         "name": cfg.run["name"], "config": cfg.origin, "run_dir": None if run_dir is None else str(run_dir),
-        "source": m.get("source"), "fmu": m.get("fmu"), "solver": m.get("solver"), "rate_hz": m["rate_hz"],
-        "duration_s": m["duration_s"], "n_steps": m["n_steps"], "loop_wall_s": m["wall_s"],
-        "steps_per_s": m["steps_per_s"], "real_time_factor": m["real_time_factor"],
+        "state": m.get("state", "complete"), "source": m.get("source"), "fmu": m.get("fmu"),
+        "solver": m.get("solver"), "rate_hz": m["rate_hz"], "duration_s": m["duration_s"],
+        "n_steps": m["n_steps"], "planned_steps": m.get("planned_steps", m["n_steps"]),
+        "loop_wall_s": m["wall_s"], "steps_per_s": m["steps_per_s"], "real_time_factor": m["real_time_factor"],
         "sensors": cfg.sensors["enabled"], "sensor_seed": cfg.sensors["seed"] if cfg.sensors["enabled"] else None,
-        "truth": rec.has("w"), "segments": seg_rows, "parameters": m.get("parameters", {}),
-        "plant_parameters": m.get("plant_parameters", {}), "final_state": rec.final_state,
-        "units": {k: rec.unit(k) for k in rec.columns},
+        "truth": truth, "segments": acc.rows(), "parameters": m.get("parameters", {}),
+        "plant_parameters": m.get("plant_parameters", {}), "final_state": final,
+        "units": {k: units[k] for k in cols if k in units} if hasattr(rec, "batches") else units,
     }
-    if rec.has("w_est"):
-        summary["fusion"] = fusion_summary(fusion_stats, rec)
+    if est:
+        out = dict(fusion_stats or {})
+        for name, (ss, nn) in sq.items():
+            rms = math.sqrt(ss / nn) if truth and nn else None
+            out[f"{name}_err_rms_rad_s"] = rms
+            out[f"{name}_err_rms_dph"] = None if rms is None else rads_to_dph(rms)
+        summary["fusion"] = out
     return summary, windows
 
 
@@ -140,6 +218,10 @@ def format_summary(summary: dict) -> str:
     how = f"solver {summary['solver']}" if summary.get("solver") else f"source {summary.get('source')}"
     lines = [f"run {summary['name']}: {summary['duration_s']:g} s at {summary['rate_hz']:g} Hz, "
              f"{how}, sensors {'on' if summary['sensors'] else 'off'}"]
+    state = summary.get("state", "complete")
+    if state != "complete":
+        lines.append(f"{state.upper()}: {summary['n_steps']} of {summary.get('planned_steps')} periods run; "
+                     f"the statistics below cover the part run")
     est = any("est_err_mean_dph" in s for s in summary["segments"])
     beside = "gyro_w - w_ref and the fused w_est - w_ref beside" if est else "gyro_w - w_ref beside"
     if summary.get("truth", True):
