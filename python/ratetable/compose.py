@@ -103,9 +103,13 @@ def _fmu_file(cfg: RunConfig, fmu_path) -> Path:
 def _build_source(cfg: RunConfig, suite, fmu_path):
     """The table source of ``[source]`` and the names of the parameters its virtual sensors draw."""
     kind = cfg.source["kind"]
+    if kind == "recorded":
+        from ratetable.source.recorded import RecordedTable
+
+        return RecordedTable(cfg.source["recording"])
     if kind != "fmu":
         raise ConfigError(f"{cfg.where('source', 'kind')}: {kind!r} tables are not available in this version "
-                          f"(only 'fmu'), got {kind!r}")
+                          f"(only 'fmu' and 'recorded'), got {kind!r}")
     from ratetable.plant.plant import Plant
     from ratetable.sensors import SensorRun
     from ratetable.source.fmu_table import FmuTable
@@ -144,7 +148,7 @@ def _build_estimator(cfg: RunConfig, suite, source):
     fused = ["gyro"] + [s for s in ("encoder", "acc_t", "acc_c") if fu[s]]
     return FusedRateEstimator(suite, method=fu["method"], r=float(r), w0=float(source.initial_rate),
                               sensors=fused, gate=fu["gate"], drop_ratio=fu["drop_ratio"],
-                              clk_bound=fu["clk_bound"])
+                              clk_bound=fu["clk_bound"], record=False)  # no per-sample lists: memory flat
 
 
 def _build_controller(cfg: RunConfig, reference):
@@ -321,7 +325,7 @@ def run_job(cfg: RunConfig, out: str | Path | None = None, *, plots: bool | None
 
     The run folder is created before the first period; ``meta.json`` and
     ``config.toml`` are written first, the frames as the run goes
-    (:mod:`ratetable.loop.runfolder`).  Ctrl-C stops the run at the end of
+    (:mod:`ratetable.runfolder`).  Ctrl-C stops the run at the end of
     the current period: the folder is marked ``interrupted``, the summary of
     the part run is written, and ``JobResult.summary["state"]`` says so (the
     CLI exits 130).
@@ -337,7 +341,7 @@ def run_job(cfg: RunConfig, out: str | Path | None = None, *, plots: bool | None
     from tqdm import tqdm
 
     from ratetable.loop.recorder import export_csv
-    from ratetable.loop.runfolder import RunRecorder
+    from ratetable.runfolder import RunRecorder
     from ratetable.report.summary import format_summary, summarise
 
     stream = stream if stream is not None else sys.stdout

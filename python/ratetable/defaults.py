@@ -32,6 +32,7 @@ FUSION_METHODS = ("lsq", "ml", "pm")
 SOURCE = {
     "kind": "fmu",             # "fmu" (simulated) | "recorded" (a run folder) | "remote" (a table controller)
     "fmu": "",                 # table FMU file; "": ratetable's own FMU (built on first use)
+    "recording": "",           # recorded table: the run folder played back
     "address": "",             # remote table: host:port
     "loop": "host",            # remote table: "host" (we close the rate loop) | "table" (its controller does)
 }

@@ -117,6 +117,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "kind": Key("str", Q["kind"], "", "the table the loop talks to: 'fmu' (simulated), 'recorded' (a run "
                     "folder), 'remote' (a table controller)", choices=D.SOURCE_KINDS),
         "fmu": Key("str", Q["fmu"], "", "table FMU file, relative to the config file (\"\": ratetable's own FMU)"),
+        "recording": Key("str", Q["recording"], "", "recorded table: the run folder played back, relative to "
+                         "the config file"),
         "address": Key("str", Q["address"], "", "remote table: host:port"),
         "loop": Key("str", Q["loop"], "", "remote table: who closes the rate loop", choices=D.SOURCE_LOOPS),
     },
@@ -391,6 +393,17 @@ def validate(data: Mapping[str, Any], source: str = "<config>", base_dir: Path |
         if not fmu.is_file():
             raise ConfigError(f"{source}: [source] fmu: no such file {str(fmu)!r}")
         src["fmu"] = str(fmu.resolve())
+    if src["recording"]:
+        rd = Path(src["recording"])
+        if not rd.is_absolute():
+            rd = (base_dir or Path.cwd()) / rd
+        if not (rd / "meta.json").is_file():
+            raise ConfigError(f"{source}: [source] recording: {str(rd)!r} is not a run folder (no meta.json)")
+        src["recording"] = str(rd.resolve())
+    if src["kind"] == "recorded" and not src["recording"]:
+        raise ConfigError(f"{source}: [source] recording: required by kind = 'recorded' (a run folder)")
+    if src["kind"] != "recorded" and src["recording"]:
+        raise ConfigError(f"{source}: [source] recording: used only by kind = 'recorded', got kind = {src['kind']!r}")
     if src["kind"] == "remote" and not src["address"]:
         raise ConfigError(f"{source}: [source] address: required by kind = 'remote' (host:port)")
     # a key another kind uses, given a value, would be silently unused: refuse it (the defaults are "")

@@ -141,7 +141,7 @@ class Recording:
 
 class MemorySink:
     """The loop's chunks kept in memory, as one :class:`Recording` (for library use and tests; a run
-    folder, :class:`~ratetable.loop.runfolder.RunRecorder`, keeps memory flat instead)."""
+    folder, :class:`~ratetable.runfolder.RunRecorder`, keeps memory flat instead)."""
 
     def __init__(self) -> None:
         self._parts: list[list[np.ndarray]] = []
@@ -176,7 +176,7 @@ def export_csv(folder, path: str | Path, *, columns=None, extra=None, progress=N
 
     Parameters
     ----------
-    folder : :class:`~ratetable.loop.runfolder.RunFolder`.
+    folder : :class:`~ratetable.runfolder.RunFolder`.
     path : the CSV (written to ``<path>.part`` and renamed when complete, so a CSV is never half).
     extra : optional ``{name: (unit, function(batch) -> array)}`` columns (e.g. the segment index).
     progress : optional callable ``(rows_done)`` after each chunk.

@@ -86,14 +86,14 @@ class LoopRunner:
         ----------
         duration : table time [s].
         recorder : where the frames go, chunk by chunk: a
-            :class:`~ratetable.loop.runfolder.RunRecorder` (a run folder on disk, memory flat), or
+            :class:`~ratetable.runfolder.RunRecorder` (a run folder on disk, memory flat), or
             None for an in-memory :class:`~ratetable.loop.recorder.MemorySink`.
         chunk : frames per chunk (default: one second of table time).
 
         Returns
         -------
         ``recorder.result()``: the :class:`~ratetable.loop.recorder.Recording` of an in-memory sink,
-        the :class:`~ratetable.loop.runfolder.RunFolder` of a run folder.  A run stopped by
+        the :class:`~ratetable.runfolder.RunFolder` of a run folder.  A run stopped by
         :meth:`request_stop` ends ``interrupted`` with the periods done; an error ends it ``failed``
         (the frames before it kept) and is raised.
         """

@@ -156,7 +156,7 @@ def summarise(rec, cfg, *, run_dir=None, fusion_stats: dict | None = None) -> tu
     """The run's summary (summary.json, without ``files``/``total_wall_s``) and its segment windows.
 
     ``rec`` is a :class:`~ratetable.loop.recorder.Recording` or a
-    :class:`~ratetable.loop.runfolder.RunFolder`; a folder is read chunk by
+    :class:`~ratetable.runfolder.RunFolder`; a folder is read chunk by
     chunk, so memory does not grow with the run.  A Recording gets the
     ``segment`` column (index of each sample's window).
     """

@@ -157,6 +157,7 @@ class FmuTable(TableSource):
         d = super().describe()
         d.update({"fmu": str(p.fmu.path), "solver": s.name, "fast_path": self.fast,
                   "parameters": dict(self._run_params), "plant_parameters": p.parameters,
+                  "initial_rate": self._w0,
                   "final_state": dict(zip(p.state_names, map(float, p.x))),
                   "angle_state": p.state_names[self._iphi] if type(self._iphi) is int else None})
         if isinstance(s, RK4Solver) and self.dt == self.dt:

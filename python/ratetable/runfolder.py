@@ -85,7 +85,7 @@ class RunRecorder:
 
     Parameters
     ----------
-    run_dir : the folder (must exist and be empty of a previous run).
+    run_dir : the folder (created if missing; must not hold a previous run).
     meta : what is known before the run (config, versions, seeds, ...); JSON-serialisable.
 
     Use: :meth:`begin` with the columns once the source is open, :meth:`append`
@@ -94,6 +94,7 @@ class RunRecorder:
 
     def __init__(self, run_dir: str | Path, meta: Mapping | None = None):
         self.dir = Path(run_dir)
+        self.dir.mkdir(parents=True, exist_ok=True)
         if (self.dir / STATUS).exists():
             raise ConfigError(f"{self.dir}: already holds a run ({STATUS}); choose another folder")
         self.meta = dict(meta or {})
@@ -205,10 +206,10 @@ class RunFolder:
         s = st.get("state", "incomplete")
         if s == "running":
             pid = st.get("pid")
-            alive = False
-            if isinstance(pid, int) and pid != os.getpid():
+            alive = pid == os.getpid()
+            if isinstance(pid, int) and not alive:
                 try:
-                    os.kill(pid, 0)
+                    os.kill(pid, 0)  # signal 0: does the writer still exist?
                     alive = True
                 except OSError:
                     alive = False
