@@ -383,10 +383,11 @@ def run_job(cfg: RunConfig, out: str | Path | None = None, *, plots: bool | None
         starts = np.array([w["t_start"] for w in windows])
         seg = {"segment": ("1", lambda b: (np.searchsorted(starts, b["t"], side="right") - 1).astype(float))}
         n_rows = summary["n_steps"]
-        with tqdm(total=n_rows, unit="row", unit_scale=True, desc="recording.csv", disable=not progress,
-                  file=sys.stderr, leave=False) as wbar:
-            export_csv(folder, run_dir / FILES[0], extra=seg, progress=lambda d: wbar.update(d - wbar.n))
-        files.insert(0, FILES[0])
+        if cfg.run["csv"]:
+            with tqdm(total=n_rows, unit="row", unit_scale=True, desc="recording.csv", disable=not progress,
+                      file=sys.stderr, leave=False) as wbar:
+                export_csv(folder, run_dir / FILES[0], extra=seg, progress=lambda d: wbar.update(d - wbar.n))
+            files.insert(0, FILES[0])
         do_plots = cfg.run["plots"] if plots is None else plots
         if do_plots and n_rows > 1:
             from ratetable.report.plots import PLOTS, load_for_plots, plot_run

@@ -86,6 +86,7 @@ RUN = {
     "name": "run",
     "out": "runs",             # parent of <timestamp>_<name>/ (relative to the working directory)
     "plots": True,
+    "csv": True,               # export recording.csv from the frames at the end (frames.arrows is always written)
     "duration": None,          # s; None: the reference's duration (segments' sum, profile's end)
 }
 

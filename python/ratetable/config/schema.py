@@ -126,6 +126,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "name": Key("str", R["name"], "", "run name, suffix of the run folder", _name),
         "out": Key("str", R["out"], "", "parent folder of the run folders (relative: to the working directory)"),
         "plots": Key("bool", R["plots"], "", "write PNG plots"),
+        "csv": Key("bool", R["csv"], "", "export recording.csv from frames.arrows at the end (about 14 us per "
+                   "row; frames.arrows is always written)"),
         "duration": Key("float", R["duration"], "s", "simulated time (absent: the reference's duration)",
                         _positive),
     },
