@@ -99,7 +99,7 @@ REFERENCE = {
 #: One entry of ``[reference] segments``.
 SEGMENT = {
     "kind": "hold",            # "hold": step to rate_dps and hold | "ramp": linear to rate_dps
-    "label": "",               # name in reports ("" -> "<index>:<kind>")
+    "label": "",               # name in reports ("" -> "<index>:<kind>", index from 0 as in the CSV segment column)
 }
 
 #: ``[disturbance]``: external torque on the platform.

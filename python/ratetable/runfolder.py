@@ -231,7 +231,8 @@ class RunFolder:
         path = self.path / FRAMES
         if not path.is_file():
             return
-        with pa.memory_map(str(path)) as src:
+        # a plain file, not a memory map: mapped pages would count as the reader's memory, growing with the run
+        with pa.OSFile(str(path), "rb") as src:
             try:
                 reader = pa.ipc.open_stream(src)
             except (pa.ArrowInvalid, OSError):

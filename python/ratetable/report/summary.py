@@ -38,7 +38,7 @@ def segment_windows(cfg, duration: float) -> list[dict]:
     out, t = [], 0.0
     for i, s in enumerate(cfg.segments):
         t1 = t + s["duration"]
-        out.append({"label": s["label"] or f"{i + 1}:{s['kind']}", "kind": s["kind"], "rate_dps": s["rate_dps"],
+        out.append({"label": s["label"] or f"{i}:{s['kind']}", "kind": s["kind"], "rate_dps": s["rate_dps"],
                     "t_start": t, "t_end": t1, "settle": s["settle"]})
         t = t1
     out[-1]["t_end"] = max(out[-1]["t_end"], duration)
