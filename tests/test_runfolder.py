@@ -124,3 +124,22 @@ def test_ctrl_c_stops_cleanly_marks_interrupted_and_exits_130(tmp_path, table_fm
     assert s["state"] == "interrupted" and 2000 <= s["n_steps"] < s["planned_steps"] == 120000
     assert s["n_steps"] == f.rows == len(Recording.from_csv(run_dir / "recording.csv"))
     assert s["segments"][1]["n"] > 0  # the summary covers the part run (segment 0 is all transient)
+
+
+def test_limit_hits_are_recorded_as_events(table_fmu, tmp_path):
+    """A 100 deg/s step saturates the PI's command (v_limit) and drives the current into the fold-back."""
+    from ratetable.source.fmu_table import CURRENT_LIMIT_FRACTION
+    from ratetable.compose import build_run
+    from ratetable.config.loader import loads
+
+    cfg = loads("[sensors]\nenabled = false\n[reference]\nsegments = [{rate_dps = 100.0, duration = 0.5}]\n", "s.toml")
+    with build_run(cfg, fmu_path=table_fmu) as run:
+        f = run.runner.run(run.duration, RunRecorder(tmp_path / "r"), chunk=100)
+        i_max = run.source.properties["I_max"]
+    rec = f.recording()
+    kinds = {e["kind"] for e in f.events()}
+    assert {"command_limit", "current_limit"} <= kinds
+    first = min(e["t"] for e in f.events() if e["kind"] == "current_limit")
+    assert first == rec.t[np.argmax(np.abs(rec["i_motor"]) >= CURRENT_LIMIT_FRACTION * i_max)]
+    n_cmd = sum(e["samples"] for e in f.events() if e["kind"] == "command_limit")
+    assert n_cmd == int(np.sum(np.abs(rec["v_cmd"]) >= run.controller.v_limit * (1 - 1e-12)))

@@ -131,6 +131,7 @@ class LoopRunner:
                 if has_est:
                     cols.append(w_est[:done])
                 sink.append(cols)
+                self._chunk_events(sink, block, done, v_cmd)
                 k += done
                 if error is not None:
                     state = "interrupted" if isinstance(error, KeyboardInterrupt) else "failed"
@@ -150,10 +151,29 @@ class LoopRunner:
             meta.update({kk: v for kk, v in info.items() if kk not in ("kind", "state", "channels")})
             if error is not None and state == "failed":
                 meta["error"] = f"{type(error).__name__}: {error}"
+                sink.event("failed", t=sim, error=meta["error"])
+            elif state == "interrupted":
+                sink.event("interrupted", t=sim, periods=k, planned=n)
             sink.close(state, rows=k, planned=n, final_state=final, run=meta)
         if error is not None and not isinstance(error, KeyboardInterrupt):
             raise error
         return sink.result()
+
+    def _chunk_events(self, sink, block, done, v_cmd) -> None:
+        """Events of a chunk, found vectorised after it: the command at the controller's clamp, and what
+        the source reports (e.g. the current limit)."""
+        if not done:
+            return
+        t = block.data[:done, 0]
+        lim = getattr(self.controller, "v_limit", None)
+        if lim is not None and np.isfinite(lim):
+            hit = np.abs(v_cmd[:done]) >= lim * (1 - 1e-12)
+            if hit.any():
+                sink.event("command_limit", t=float(t[np.argmax(hit)]), samples=int(hit.sum()), v_limit=float(lim))
+        check = getattr(self.source, "chunk_events", None)
+        if check is not None:
+            for ev in check(block, done):
+                sink.event(**ev)
 
     def _periods(self, m, block, w_ref, v_cmd, w_est, k0, n):
         """Periods ``k0 .. k0 + m - 1`` into the chunk; returns (periods done, the exception that ended it)."""

@@ -44,6 +44,8 @@ __all__ = ["FmuTable", "NoiseSource", "NOISE_INPUTS", "TRUTH", "COMMAND_INPUT", 
 
 
 
+#: Fraction of I_max from which a chunk reports a "current_limit" event.
+CURRENT_LIMIT_FRACTION = 0.9
 #: FMU outputs that are the true motion (frame channels of kind "truth").
 TRUTH = ("phi", "w", "a")
 #: FMU input the loop's command goes to.
@@ -180,6 +182,7 @@ class FmuTable(TableSource):
         if self.noise is not None and self.noise.per_step and self._iphi is None and "phi" not in self._outputs:
             raise FmuError(f"{p.fmu.path.name}: per-step sensor noise needs the true angle output 'phi'")
         self._w0 = float(p.get("w")["w"]) if "w" in self._outputs else 0.0
+        self._i_max = p.parameters.get("I_max")
         self._tau0 = 0.0 if callable(self.tau_dist) else float(self.tau_dist)
         self._tau: list[float] = []
         self._k0 = 0
@@ -333,6 +336,21 @@ class FmuTable(TableSource):
         elif not math.isclose(p.time, t, rel_tol=1e-12, abs_tol=1e-15):
             raise FmuError(f"plant time {p.time!r} != k dt = {t!r} after the run")
         self._blk = None
+
+    def chunk_events(self, block: FrameBlock, rows: int) -> list[dict]:
+        """Limit hits in the first ``rows`` frames of a chunk: the motor current at or beyond
+        :data:`CURRENT_LIMIT_FRACTION` of the amplifier's ``I_max`` (its smooth fold-back holds the current
+        below ``I_max`` itself: at 0.9 I_max it already opposes the command with ~20 V in the bundled model)."""
+        i_max = self._i_max
+        if i_max is None or "i_motor" not in self._outputs:
+            return []
+        i = block.column("i_motor")[:rows]
+        hit = np.abs(i) >= CURRENT_LIMIT_FRACTION * i_max
+        if not hit.any():
+            return []
+        j = int(np.argmax(hit))
+        return [{"kind": "current_limit", "t": float(block.data[j, 0]), "samples": int(hit.sum()),
+                 "I_max": float(i_max), "max_abs_i": float(np.max(np.abs(i)))}]
 
     def _close(self) -> None:
         self.plant.close()
