@@ -26,13 +26,13 @@ class BlockNoise:
 
     def reset(self, n, dt):
         self.rng = np.random.default_rng(self.seed)
+        self.all = self.rng.normal(size=(n, 4)) * SCALES  # a function of the sample index, as the protocol asks
 
     def parameters(self):
         return {"b_g": 1e-5, "M_g": 1.0002}
 
     def block(self, start, n):
-        # asked for chunk by chunk, in order: one generator stream, as one block would be
-        return self.rng.normal(size=(n, 4)) * SCALES
+        return self.all[start:start + n]
 
 
 class AngleNoise(BlockNoise):

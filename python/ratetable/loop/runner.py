@@ -37,7 +37,10 @@ from ratetable.errors import ConfigError
 from ratetable.loop.protocol import Controller
 from ratetable.source.base import FrameBlock, TableSource
 
-__all__ = ["LoopRunner", "Estimator"]
+__all__ = ["LoopRunner", "Estimator", "FLUSH_S"]
+
+#: A chunk is handed to the recorder when full or after this much wall time [s], whichever comes first.
+FLUSH_S = 1.0
 
 #: Optional rate estimator in the loop: (t, frame) -> w_est [rad/s].
 #: If it has a ``reset()`` method (e.g. :class:`ratetable.fusion.online.
@@ -127,6 +130,7 @@ class LoopRunner:
                 w_ref, v_cmd = np.full(m, np.nan), np.zeros(m)
                 w_est = np.full(m, np.nan) if has_est else None
                 done, error = self._periods(m, block, w_ref, v_cmd, w_est, k, n)
+                stopped = self._stop[0] and done < m
                 cols = [block.data[:done, j] for j in range(block.data.shape[1])] + [w_ref[:done], v_cmd[:done]]
                 if has_est:
                     cols.append(w_est[:done])
@@ -136,7 +140,7 @@ class LoopRunner:
                 if error is not None:
                     state = "interrupted" if isinstance(error, KeyboardInterrupt) else "failed"
                     break
-                if done < m:
+                if stopped:
                     state = "interrupted"
                     break
         finally:
@@ -185,11 +189,15 @@ class LoopRunner:
         prog = self.progress
         nan = math.nan
         stop = self._stop
+        clock = time.monotonic
+        t_flush = clock() + FLUSH_S
         i = 0
         try:
             for i in range(m):
                 if stop[0]:
                     return i, None
+                if not i & 63 and i and clock() > t_flush:
+                    return i, None  # a slow run: hand the frames so far to the recorder (at least once a second)
                 read(block, i)
                 row = data[i].tolist()
                 tk = row[0]

@@ -76,7 +76,8 @@ class NoiseSource(Protocol):
         """Per-run FMU parameter values (e.g. ``{"b_g": ..., "M_g": ...}``)."""
 
     def block(self, start: int, n: int) -> np.ndarray:
-        """Noise inputs of samples ``start .. start + n - 1``, shape ``(n, 4)``, order :data:`NOISE_INPUTS`."""
+        """Noise inputs of samples ``start .. start + n - 1``, shape ``(n, 4)``, order :data:`NOISE_INPUTS`
+        (a function of the sample index: a range may be asked for again, chunks may end early)."""
 
     def sample(self, k: int, phi: float) -> Sequence[float]:
         """Noise inputs of sample ``k`` given the true angle ``phi`` [rad]."""
