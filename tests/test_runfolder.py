@@ -143,3 +143,29 @@ def test_limit_hits_are_recorded_as_events(table_fmu, tmp_path):
     assert first == rec.t[np.argmax(np.abs(rec["i_motor"]) >= CURRENT_LIMIT_FRACTION * i_max)]
     n_cmd = sum(e["samples"] for e in f.events() if e["kind"] == "command_limit")
     assert n_cmd == int(np.sum(np.abs(rec["v_cmd"]) >= run.controller.v_limit * (1 - 1e-12)))
+
+
+def test_an_error_in_a_period_keeps_the_frames_before_it_and_marks_the_folder_failed(table_fmu, tmp_path):
+    from ratetable.errors import SimulationError
+    from ratetable.loop import LoopRunner
+    from ratetable.plant import Plant
+    from ratetable.source.fmu_table import FmuTable
+
+    class Breaks:
+        dt = 1e-3
+
+        def reset(self):
+            pass
+
+        def update(self, t, frame):
+            if t >= 0.35:
+                raise SimulationError(f"controller gave up at t = {t}")
+            return 1.0
+
+    with FmuTable(Plant(table_fmu)) as table:
+        with pytest.raises(SimulationError, match="gave up"):
+            LoopRunner(table, Breaks()).run(1.0, RunRecorder(tmp_path / "r"), chunk=100)
+    f = RunFolder(tmp_path / "r")
+    assert f.state == "failed" and f.rows == 350
+    assert f.status["run"]["error"].startswith("SimulationError") and f.events()[-1]["kind"] == "failed"
+    np.testing.assert_array_equal(f.recording()["v_cmd"], np.ones(350))

@@ -143,6 +143,10 @@ class LoopRunner:
                 if stopped:
                     state = "interrupted"
                     break
+        except BaseException as exc:  # outside a period (e.g. writing a chunk): recorded as such, then raised
+            state = "interrupted" if isinstance(exc, KeyboardInterrupt) else "failed"
+            error = error or exc
+            raise
         finally:
             wall = time.perf_counter() - wall0
             src.stop()
