@@ -15,9 +15,10 @@ are drawn afresh, as the error laws assume):
   times ``sigma_n^2``);
 * centripetal accelerometer: ``M_c K_c r w^2 / g + b_c + zeta``.
 
-These are the sensor equations of ``ratetable.sensors.SensorRun.readings``
-and the FMU, vectorised over runs (``SensorRun`` draws one run per object;
-tests/estimators checks the estimators' laws against ``SensorRun`` itself).
+These are the per-run draws and sensor equations of
+:mod:`ratetable.sensors.model` (the ones ``SensorRun`` and the FMU use),
+applied to arrays of runs: the standard uniforms and normals are drawn here
+(many runs at once), the model turns them into parameters and readings.
 The per-sensor estimators (:mod:`ratetable.estimators`) turn readings into
 rates and state the laws for the condition (the true, i.e. commanded,
 rate); samples are grouped by the encoder's angle sectors (the encoder law
@@ -34,6 +35,7 @@ squared errors: the same samples feed every estimator).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -47,7 +49,8 @@ from ratetable.fusion.ml import MaximumLikelihoodFusion
 from ratetable.fusion.model import SensorModel
 from ratetable.fusion.posterior import PosteriorMeanFusion
 from ratetable.sensors import SensorSuite, get_grade
-from ratetable.units import DEG, G0
+from ratetable.sensors import model as SM
+from ratetable.units import DEG
 
 __all__ = ["Condition", "ConditionResult", "simulate", "run_condition", "rmse_ratio", "DEFAULT_RATES_DPS",
            "DEFAULT_GYROS", "DEFAULT_T0S", "SENSORS", "METHODS"]
@@ -157,31 +160,24 @@ def simulate(cond: Condition, n: int, rng: np.random.Generator) -> dict:
     g, at, ac, enc = suite.gyro, suite.acc_t, suite.acc_c, suite.encoder
     u = lambda: rng.uniform(-1.0, 1.0, n)  # noqa: E731
     delta = cond.clk_bound * u()  # clock: true period T0 (1 + delta)
-    # encoder: alpha_hat = alpha + dA0(alpha) + e, e ~ law(alpha), quantised
-    from ratetable.sensors import dA0
-
+    # encoder: enc_phi = Q(phi + dA0(phi) + e), e ~ law(phi)
     phi_prev = rng.uniform(0.0, 2.0 * math.pi, n)
     phi = phi_prev + w * T0 * (1.0 + delta)
     out = {"phi_prev": phi_prev, "phi": phi}
     for key, ph in (("enc_prev", phi_prev), ("enc", phi)):
-        e = enc.random_law.transform(ph, rng.random(n), rng.standard_normal(n))
-        true_reading = ph + dA0(ph, enc.harmonics_A, enc.harmonics_B)
-        reading = true_reading + e
-        if enc.quantum > 0:
-            reading = enc.quantum * np.round(reading / enc.quantum)
-        out[key] = reading
-    # gyro_w = M_g cos(mis_g) w + b_g + n_gyro
-    M_g = 1.0 + g.sf_bound * u()
-    mis = g.mis_bound * u()
-    out["gyro_w"] = M_g * np.cos(mis) * w + g.bias_bound * u() + g.noise_sigma(T0) * rng.standard_normal(n)
-    # acc_t: sum of k readings, each M K r a / g + b + noise; sum_j a_j T0 (1 + delta) = w - 0
+        out[key] = SM.encoder_reading(enc, ph, enc.random_law.transform(ph, rng.random(n), rng.standard_normal(n)))
+    # gyro_w = M_g cos(mis_g) w + b_g + n_gyro (draws in the order M, mis, b)
+    pg = SM.gyro_params(g, M=u(), mis=u(), b=u())
+    out["gyro_w"] = SM.gyro_reading(pg, w, g.noise_sigma(T0) * rng.standard_normal(n))
+    # acc_t: the sum of k readings M K r a_j / g + b + noise, sum_j a_j T0 (1 + delta) = w - 0: one reading of
+    # a sensor with k times the bias bound and sqrt(k) times the noise, at acceleration w / (T0 (1 + delta))
     k = max(1, int(round(cond.tau / T0)))
-    M_t, K_t = 1.0 + at.sf_bound * u(), 1.0 + at.mount_bound * u()
-    out["acc_t_sum"] = (M_t * K_t * r * (w / (T0 * (1.0 + delta))) / G0 + k * at.bias_bound * u()
-                        + math.sqrt(k) * at.noise_sigma(T0) * rng.standard_normal(n))
+    pt = SM.accelerometer_params(dataclasses.replace(at, bias_bound=k * at.bias_bound), M=u(), K=u(), b=u())
+    out["acc_t_sum"] = SM.tangential_reading(pt, r, w / (T0 * (1.0 + delta)),
+                                             math.sqrt(k) * at.noise_sigma(T0) * rng.standard_normal(n))
     # acc_c = M_c K_c r w^2 / g + b_c + n_ac
-    M_c, K_c = 1.0 + ac.sf_bound * u(), 1.0 + ac.mount_bound * u()
-    out["acc_c"] = M_c * K_c * r * w * w / G0 + ac.bias_bound * u() + ac.noise_sigma(T0) * rng.standard_normal(n)
+    pc = SM.accelerometer_params(ac, M=u(), K=u(), b=u())
+    out["acc_c"] = SM.centripetal_reading(pc, r, w, ac.noise_sigma(T0) * rng.standard_normal(n))
     out["k_t"] = k
     return out
 

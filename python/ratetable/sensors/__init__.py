@@ -4,7 +4,10 @@ Stable names: grades (:class:`GyroGrade`, :class:`AccelerometerGrade`,
 :class:`EncoderGrade` and the predefined ``NAV_FOG``, ``TACTICAL_GYRO``,
 ``SERVO_ACCELEROMETER``, ``ENCODER_03``, registry ``GRADES``),
 :class:`AngularLaw`, :class:`Sector`, :class:`SensorSuite`,
-:class:`SensorRun`, :func:`dA0`.
+:class:`SensorRun`, :class:`SensorSpec` / :class:`ExtraSensors` (sensors the FMU
+does not have), :func:`dA0`; the sensor model (per-run draws and sensor
+equations, once) in :mod:`ratetable.sensors.model`, with ``KINDS`` and the
+FMU's sensor ``ROLES``.
 """
 
 from ratetable.sensors.angular_law import AngularLaw, Sector
@@ -19,7 +22,8 @@ from ratetable.sensors.grades import (
     GyroGrade,
     get_grade,
 )
-from ratetable.sensors.run import NOISE_INPUTS, SensorRun, SensorSuite, dA0
+from ratetable.sensors.model import KINDS, NOISE_INPUTS, ROLES, dA0
+from ratetable.sensors.run import ExtraSensors, SensorRun, SensorSpec, SensorSuite
 
 __all__ = [
     "GyroGrade",
@@ -35,6 +39,10 @@ __all__ = [
     "Sector",
     "SensorSuite",
     "SensorRun",
+    "SensorSpec",
+    "ExtraSensors",
+    "KINDS",
+    "ROLES",
     "NOISE_INPUTS",
     "dA0",
 ]

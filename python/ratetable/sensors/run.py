@@ -22,6 +22,7 @@ consumers of randomness exist or which other sensors are fitted.
 from __future__ import annotations
 
 import math
+import re
 import zlib
 from dataclasses import dataclass, field
 
@@ -29,6 +30,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ratetable.errors import ConfigError
+from ratetable.sensors import model as M
+from ratetable.sensors.model import KINDS, NOISE_INPUTS, ROLES, dA0
 from ratetable.sensors.grades import (
     ENCODER_03,
     NAV_FOG,
@@ -38,25 +41,10 @@ from ratetable.sensors.grades import (
     GyroGrade,
 )
 
-__all__ = ["SensorSuite", "SensorRun", "dA0", "BLOCK", "NOISE_INPUTS"]
+__all__ = ["SensorSuite", "SensorSpec", "SensorRun", "ExtraSensors", "dA0", "BLOCK", "NOISE_INPUTS", "ROLES"]
 
 #: Steps per noise block.
 BLOCK = 8192
-#: FMU noise input names, in the FMU's order.
-NOISE_INPUTS = ("n_enc", "n_gyro", "n_at", "n_ac")
-
-_ROLES = ("encoder", "gyro", "acc_t", "acc_c")
-
-
-def dA0(phi: ArrayLike, A, B) -> np.ndarray:
-    """Encoder systematic error [rad].
-
-    dA0(phi) = sum_{k=1..K} A_k cos(k phi) + B_k sin(k phi)
-    """
-    phi = np.asarray(phi, dtype=float)
-    k = np.arange(1, len(A) + 1)
-    kp = phi[..., None] * k
-    return np.cos(kp) @ np.asarray(A, float) + np.sin(kp) @ np.asarray(B, float)
 
 
 @dataclass(frozen=True)
@@ -69,8 +57,12 @@ class SensorSuite:
     acc_t, acc_c : AccelerometerGrade
         Tangential and centripetal accelerometers.
     encoder : EncoderGrade
+        The table FMU's four sensors (``ROLES``).
     T0 : float
         Sample (step) period [s]; sets the per-sample noise std.
+    extra : sequence of SensorSpec
+        Sensors the FMU does not have (a second gyro): their readings come
+        from this Python model on the true motion (:class:`ExtraSensors`).
     """
 
     gyro: GyroGrade = NAV_FOG
@@ -78,10 +70,33 @@ class SensorSuite:
     acc_c: AccelerometerGrade = SERVO_ACCELEROMETER
     encoder: EncoderGrade = ENCODER_03
     T0: float = 1e-3
+    extra: tuple = ()
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.T0) and self.T0 > 0):
             raise ConfigError(f"SensorSuite.T0 must be > 0 [s], got {self.T0!r}")
+        object.__setattr__(self, "extra", tuple(self.extra))
+        seen = set(ROLES) | set(KINDS)
+        for spec in self.extra:
+            if not isinstance(spec, SensorSpec):
+                raise ConfigError(f"SensorSuite.extra holds SensorSpec, got {spec!r}")
+            if spec.name in seen:
+                raise ConfigError(f"extra sensor name {spec.name!r} is taken (by the FMU's sensors, a sensor kind "
+                                  f"or another extra sensor)")
+            seen.add(spec.name)
+
+    def grade(self, name: str):
+        """Grade of the sensor ``name`` (a role or an extra sensor)."""
+        if name in ROLES:
+            return getattr(self, name)
+        for spec in self.extra:
+            if spec.name == name:
+                return spec.grade
+        raise ConfigError(f"no sensor {name!r} in the suite (sensors: {', '.join(self.names())})")
+
+    def names(self) -> tuple:
+        """Sensor names: the FMU's roles, then the extra sensors."""
+        return tuple(ROLES) + tuple(s.name for s in self.extra)
 
     def error_laws(self) -> dict[str, object]:
         """Per-reading error laws: gyro [rad/s], acc_t/acc_c [g], encoder angle [rad]."""
@@ -91,6 +106,38 @@ class SensorSuite:
             "acc_c": self.acc_c.error_law(self.T0),
             "encoder": self.encoder.error_law(),
         }
+
+
+_NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
+
+
+@dataclass(frozen=True)
+class SensorSpec:
+    """A sensor the table FMU does not have: name, kind (:data:`ratetable.sensors.model.KINDS`) and grade.
+
+    Its reading is the frame channel ``name + KINDS[kind].suffix`` (``gyro2`` -> ``gyro2_w``); its
+    random draws are keyed by ``name`` (adding it changes no other sensor's draws).
+    """
+
+    name: str
+    kind: str
+    grade: object
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.name, str) and _NAME_RE.match(self.name)):
+            raise ConfigError(f"sensor name must be letters, digits and '_' (starting with a letter), "
+                              f"got {self.name!r}")
+        if self.kind not in KINDS:
+            raise ConfigError(f"sensor {self.name!r}: kind must be one of {', '.join(KINDS)}, got {self.kind!r}")
+        want = KINDS[self.kind].grade
+        if type(self.grade).__name__ != want:
+            raise ConfigError(f"sensor {self.name!r} of kind {self.kind!r} needs a {want}, got "
+                              f"{type(self.grade).__name__} {getattr(self.grade, 'name', self.grade)!r}")
+
+    @property
+    def channel(self) -> str:
+        """Frame channel of its reading."""
+        return self.name + KINDS[self.kind].suffix
 
 
 def _child(parent: np.random.SeedSequence, *key: int) -> np.random.SeedSequence:
@@ -165,39 +212,47 @@ class SensorRun:
         root = self.seed if isinstance(self.seed, np.random.SeedSequence) else np.random.SeedSequence(self.seed)
         self._root = root
         self.seed_entropy = root.entropy
-        seqs = {r: _child(root, _role_key(r)) for r in _ROLES}
-        self._streams = {r: _Stream(seqs[r], uniforms=(r == "encoder")) for r in _ROLES}
         s = self.suite
+        # one child sequence per sensor, keyed by its name (roles, then extra sensors)
+        kinds = {r: v[0] for r, v in ROLES.items()} | {e.name: e.kind for e in s.extra}
+        seqs = {r: _child(root, _role_key(r)) for r in kinds}
+        self._streams = {r: _Stream(seqs[r], uniforms=(kd == "encoder")) for r, kd in kinds.items()}
+        draws = {r: self._draw(kd, s.grade(r), seqs[r]) for r, kd in kinds.items()}
         p: dict[str, float] = {}
-        # per-run draws: b ~ U[-d, d], dM ~ U[-sf, sf], from each sensor's own "params" child
-        g = np.random.default_rng(_child(seqs["gyro"], 0))
-        p["b_g"] = float(g.uniform(-1, 1) * s.gyro.bias_bound)
-        p["M_g"] = float(1.0 + g.uniform(-1, 1) * s.gyro.sf_bound)
-        p["mis_g"] = float(g.uniform(-1, 1) * s.gyro.mis_bound)
-        for role, sfx in (("acc_t", "t"), ("acc_c", "c")):
-            grade: AccelerometerGrade = getattr(s, role)
-            g = np.random.default_rng(_child(seqs[role], 0))
-            p[f"b_{sfx}"] = float(g.uniform(-1, 1) * grade.bias_bound)
-            p[f"M_{sfx}"] = float(1.0 + g.uniform(-1, 1) * grade.sf_bound)
-            p[f"K_{sfx}"] = float(1.0 + g.uniform(-1, 1) * grade.mount_bound)
+        for role, (kind, _, _, sfx) in ROLES.items():
+            p.update({f"{k}_{sfx}": v for k, v in draws[role].items()})
         for k in range(4):
             p[f"enc_A[{k + 1}]"] = s.encoder.harmonics_A[k]
             p[f"enc_B[{k + 1}]"] = s.encoder.harmonics_B[k]
         self.params = p
-        self._sig_g = s.gyro.noise_sigma(s.T0)
-        self._sig_t = s.acc_t.noise_sigma(s.T0)
-        self._sig_c = s.acc_c.noise_sigma(s.T0)
+        #: per-run draws of the extra sensors: name -> {"b", "M", ...} (not FMU parameters)
+        self.extra_params = {e.name: draws[e.name] for e in s.extra}
+        self._sig = {r: s.grade(r).noise_sigma(s.T0) for r, kd in kinds.items() if kd != "encoder"}
+        self._sig_g, self._sig_t, self._sig_c = self._sig["gyro"], self._sig["acc_t"], self._sig["acc_c"]
+
+    @staticmethod
+    def _draw(kind: str, grade, seq) -> dict[str, float]:
+        # per-run draws u ~ U[-1, 1] from the sensor's own "params" child, in the order b, M, (mis | K)
+        if kind == "encoder":
+            return {}
+        g = np.random.default_rng(_child(seq, 0))
+        if kind == "gyro":
+            d = M.gyro_params(grade, b=g.uniform(-1, 1), M=g.uniform(-1, 1), mis=g.uniform(-1, 1))
+        else:
+            d = M.accelerometer_params(grade, b=g.uniform(-1, 1), M=g.uniform(-1, 1), K=g.uniform(-1, 1))
+        return {k: float(v) for k, v in d.items()}
 
     # ------------------------------------------------------------ encoder
-    def encoder_noise(self, steps: ArrayLike | int, phi: ArrayLike) -> np.ndarray | float:
-        """``n_enc`` [rad] for step index(es) ``steps`` at true angle(s) ``phi``.
+    def encoder_noise(self, steps: ArrayLike | int, phi: ArrayLike, sensor: str = "encoder") -> np.ndarray | float:
+        """``n_enc`` [rad] for step index(es) ``steps`` at true angle(s) ``phi`` (of encoder ``sensor``).
 
         n_enc = Q(phi + dA0(phi) + e) - phi - dA0(phi),  e ~ law(phi),
         Q rounding to the encoder quantum; so that the FMU's
-        ``enc_phi = phi + dA0(phi) + n_enc`` is the quantised reading.
+        ``enc_phi = phi + dA0(phi) + n_enc`` is the quantised reading
+        (:func:`ratetable.sensors.model.encoder_noise`).
         """
-        enc = self.suite.encoder
-        st = self._streams["encoder"]
+        enc = self.suite.grade(sensor)
+        st = self._streams[sensor]
         if np.ndim(steps) == 0:
             z, u = st.one(int(steps))
         else:
@@ -208,12 +263,12 @@ class SensorRun:
                 zu = [st.one(int(k)) for k in ks]
                 z, u = np.array([a for a, _ in zu]), np.array([b for _, b in zu])
         phi_a = np.asarray(phi, dtype=float)
-        e = enc.random_law.transform(phi_a, u, z)
-        if enc.quantum > 0:
-            sys = dA0(phi_a, enc.harmonics_A, enc.harmonics_B)
-            true_reading = phi_a + sys
-            e = enc.quantum * np.round((true_reading + e) / enc.quantum) - true_reading
+        e = M.encoder_noise(enc, phi_a, enc.random_law.transform(phi_a, u, z))
         return float(e) if np.ndim(e) == 0 else e
+
+    def noise_of(self, sensor: str, n_steps: int, start: int = 0) -> np.ndarray:
+        """Per-sample noise [reading unit] of a gyro or accelerometer ``sensor``, steps ``start ..``."""
+        return self._sig[sensor] * self._streams[sensor].get(start, int(n_steps))[0]
 
     # ------------------------------------------------------------ all inputs
     def noise(self, k: int, phi: float) -> dict[str, float]:
@@ -236,11 +291,7 @@ class SensorRun:
         :meth:`encoder_noise` once the angle is known, e.g. in closed loop).
         """
         n = int(n_steps)
-        out = {
-            "n_gyro": self._sig_g * self._streams["gyro"].get(start, n)[0],
-            "n_at": self._sig_t * self._streams["acc_t"].get(start, n)[0],
-            "n_ac": self._sig_c * self._streams["acc_c"].get(start, n)[0],
-        }
+        out = {ROLES[r][2]: self.noise_of(r, n, start) for r in ("gyro", "acc_t", "acc_c")}
         if phi is not None:
             phi_a = np.broadcast_to(np.asarray(phi, dtype=float), (n,))
             out = {"n_enc": self.encoder_noise(np.arange(start, start + n), phi_a), **out}
@@ -249,25 +300,93 @@ class SensorRun:
     def readings(self, phi: ArrayLike, w: ArrayLike, a: ArrayLike, r: float, start: int = 0) -> dict[str, np.ndarray]:
         """Sensor readings for a given true motion, with the FMU's sensor equations.
 
-        For open-loop studies without the FMU (fusion validation): the same
-        equations as the FMU (fmu/readme.md) applied to arrays of true angle
+        For open-loop studies without the FMU: the equations of
+        :mod:`ratetable.sensors.model` applied to arrays of true angle
         ``phi`` [rad], rate ``w`` [rad/s], acceleration ``a`` [rad/s^2] at
-        radius ``r`` [m], steps ``start ..``.
+        radius ``r`` [m], steps ``start ..``; the FMU's four readings, then
+        the extra sensors' (``SensorSpec.channel``).
         """
-        from ratetable.units import G0
-
         phi, w, a = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (phi, w, a)))
         n = phi.size
         nz = self.noise_batch(n, start, phi.ravel())
-        p = self.params
-        enc = self.suite.encoder
-        return {
-            # enc_phi = phi + dA0(phi) + n_enc
-            "enc_phi": phi + dA0(phi, enc.harmonics_A, enc.harmonics_B) + nz["n_enc"].reshape(phi.shape),
-            # gyro_w = M_g cos(mis_g) w + b_g + n_gyro
-            "gyro_w": p["M_g"] * math.cos(p["mis_g"]) * w + p["b_g"] + nz["n_gyro"].reshape(phi.shape),
-            # acc_t = M_t K_t r a / g + b_t + n_at
-            "acc_t": p["M_t"] * p["K_t"] * r * a / G0 + p["b_t"] + nz["n_at"].reshape(phi.shape),
-            # acc_c = M_c K_c r w^2 / g + b_c + n_ac
-            "acc_c": p["M_c"] * p["K_c"] * r * w**2 / G0 + p["b_c"] + nz["n_ac"].reshape(phi.shape),
+        p, sh = self.params, phi.shape
+        role = {r_: {k: p[f"{k}_{ROLES[r_][3]}"] for k in ("b", "M", "mis", "K") if f"{k}_{ROLES[r_][3]}" in p}
+                for r_ in ("gyro", "acc_t", "acc_c")}
+        out = {
+            # enc_phi = phi + dA0(phi) + n_enc (the FMU's equation; n_enc quantises it)
+            "enc_phi": phi + dA0(phi, self.suite.encoder.harmonics_A, self.suite.encoder.harmonics_B)
+            + nz["n_enc"].reshape(sh),
+            "gyro_w": M.gyro_reading(role["gyro"], w, nz["n_gyro"].reshape(sh)),
+            "acc_t": M.tangential_reading(role["acc_t"], r, a, nz["n_at"].reshape(sh)),
+            "acc_c": M.centripetal_reading(role["acc_c"], r, w, nz["n_ac"].reshape(sh)),
         }
+        truth = {"phi": phi, "w": w, "a": a}
+        for spec in self.suite.extra:
+            out[spec.channel] = _reading(spec, self.extra_params[spec.name], truth[KINDS[spec.kind].truth], r,
+                                         self._extra_noise(spec, n, start, phi.ravel()).reshape(sh))
+        return out
+
+    def _extra_noise(self, spec, n: int, start: int, phi) -> np.ndarray:
+        if spec.kind == "encoder":
+            st = self._streams[spec.name]
+            z, u = st.get(start, n)
+            return spec.grade.random_law.transform(phi, u, z)  # the random error e, quantised in _reading
+        return self.noise_of(spec.name, n, start)
+
+
+def _reading(spec, p, x, r: float, n):
+    """Reading of an extra sensor of ``spec.kind`` from its truth ``x`` and noise (or random error) ``n``."""
+    kind = spec.kind
+    if kind == "gyro":
+        return M.gyro_reading(p, x, n)
+    if kind == "tangential":
+        return M.tangential_reading(p, r, x, n)
+    if kind == "centripetal":
+        return M.centripetal_reading(p, r, x, n)
+    return M.encoder_reading(spec.grade, x, n)
+
+
+class ExtraSensors:
+    """Readings of a suite's extra sensors from the true motion, one sample at a time.
+
+    What a table source that has the true motion but not these sensors
+    (the FMU has one gyro) adds to each frame; the same draws and equations
+    as :meth:`SensorRun.readings` (the noise of the whole run drawn at
+    construction).
+
+    Parameters
+    ----------
+    run : SensorRun
+    n : int
+        Samples of the run.
+    r : float
+        Accelerometer radius [m].
+    """
+
+    def __init__(self, run: SensorRun, n: int, r: float) -> None:
+        self.specs = run.suite.extra
+        self.r = float(r)
+        self._p = [run.extra_params[s.name] for s in self.specs]
+        self._truth = [("phi", "w", "a").index(KINDS[s.kind].truth) for s in self.specs]
+        self._enc = {}
+        self._n = []
+        for s in self.specs:
+            if s.kind == "encoder":
+                z, u = run._streams[s.name].get(0, n)
+                self._enc[s.name] = (z, u)
+                self._n.append(None)
+            else:
+                self._n.append(run.noise_of(s.name, n).tolist())
+
+    def readings(self, k: int, phi: float, w: float, a: float) -> list[float]:
+        """Readings of sample ``k`` at true angle ``phi`` [rad], rate ``w`` [rad/s], acceleration ``a``."""
+        truth = (phi, w, a)
+        out = []
+        for spec, p, j, nz in zip(self.specs, self._p, self._truth, self._n):
+            if nz is None:
+                z, u = self._enc[spec.name]
+                e = float(spec.grade.random_law.transform(np.asarray(phi), u[k], z[k]))
+                out.append(float(M.encoder_reading(spec.grade, phi, e)))
+            else:
+                out.append(float(_reading(spec, p, truth[j], self.r, nz[k])))
+        return out

@@ -29,26 +29,31 @@ from typing import Mapping
 import numpy as np
 
 from ratetable.errors import ConfigError
+from ratetable.sensors.model import encoder_noise
 
 __all__ = ["SensorNoise", "make_suite"]
 
 TWO_PI = 2.0 * math.pi
 
 
-def make_suite(T0: float, gyro: str, acc_t: str, acc_c: str, encoder: str):
-    """A :class:`ratetable.sensors.SensorSuite` from grade names (ConfigError on a bad name/kind)."""
-    from ratetable.sensors import AccelerometerGrade, EncoderGrade, GyroGrade, SensorSuite, get_grade
+def make_suite(T0: float, gyro: str, acc_t: str, acc_c: str, encoder: str, extra=()):
+    """A :class:`ratetable.sensors.SensorSuite` from grade names (ConfigError on a bad name/kind).
 
-    kinds = {"gyro": (gyro, GyroGrade), "acc_t": (acc_t, AccelerometerGrade),
-             "acc_c": (acc_c, AccelerometerGrade), "encoder": (encoder, EncoderGrade)}
-    grades = {}
-    for role, (name, cls) in kinds.items():
+    ``extra``: ``(name, kind, grade name)`` of sensors the FMU does not have.
+    """
+    from ratetable.sensors import KINDS, ROLES, SensorSpec, SensorSuite, get_grade
+
+    def grade(name: str, kind: str, where: str):
         g = get_grade(name)
-        if not isinstance(g, cls):
-            raise ConfigError(f"sensor grade {name!r} is a {type(g).__name__}, not a {cls.__name__} "
-                              f"(sensors.{role})")
-        grades[role] = g
-    return SensorSuite(T0=T0, **grades)
+        want = KINDS[kind].grade
+        if type(g).__name__ != want:
+            raise ConfigError(f"sensor grade {name!r} is a {type(g).__name__}, not a {want} ({where})")
+        return g
+
+    names = {"gyro": gyro, "acc_t": acc_t, "acc_c": acc_c, "encoder": encoder}
+    grades = {role: grade(names[role], kind, f"sensors.{role}") for role, (kind, *_) in ROLES.items()}
+    specs = tuple(SensorSpec(n, k, grade(g, k, f"sensors.{n}")) for n, k, g in extra)
+    return SensorSuite(T0=T0, extra=specs, **grades)
 
 
 class SensorNoise:
@@ -80,7 +85,7 @@ class SensorNoise:
         enc = self.suite.encoder
         law = enc.random_law
         self._q = float(enc.quantum)
-        self._A, self._B = tuple(enc.harmonics_A), tuple(enc.harmonics_B)
+        self._enc = enc
         self._law = law
         self._sectors = [(s.lo, s.hi) for s in law.sectors]
         # unquantised errors per law index, from the same draws
@@ -117,14 +122,8 @@ class SensorNoise:
         q = self._q
         if q <= 0.0:
             return e
-        A, B = self._A, self._B
-        cos, sin = math.cos, math.sin
-        # dA0(phi) = sum_k A_k cos(k phi) + B_k sin(k phi), k = 1..4
-        d = (A[0] * cos(phi) + A[1] * cos(2 * phi) + A[2] * cos(3 * phi) + A[3] * cos(4 * phi)) \
-            + (B[0] * sin(phi) + B[1] * sin(2 * phi) + B[2] * sin(3 * phi) + B[3] * sin(4 * phi))
-        tr = phi + d
-        # n_enc = Q(phi + dA0 + e) - (phi + dA0), Q rounding to the quantum
-        return q * round((tr + e) / q) - tr
+        # n_enc = Q(phi + dA0 + e) - (phi + dA0), Q rounding to the quantum (plain floats: fast)
+        return encoder_noise(self._enc, phi, e)
 
     def sample(self, k: int, phi: float):
         if self.exact:
