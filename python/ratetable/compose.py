@@ -134,17 +134,20 @@ def _build_source(cfg: RunConfig, suite, fmu_path):
 
 
 def _build_estimator(cfg: RunConfig, suite, source):
-    from ratetable.fusion.online import FusedRateEstimator
+    from ratetable.estimators.stream import make_estimator
 
     fu = cfg.fusion
     r = source.properties.get("r")
     if r is None:
         raise ConfigError(f"{cfg.where('fusion')}: the table source does not state the accelerometers' "
                           f"radius 'r' that the fused estimate needs")
+    from ratetable.estimators import suite_estimators
+
+    ests = suite_estimators(suite, float(r), clk_bound=fu["clk_bound"])
     fused = ["gyro"] + [s for s in ("encoder", "acc_t", "acc_c") if fu[s]]
-    return FusedRateEstimator(suite, method=fu["method"], r=float(r), w0=float(source.initial_rate),
-                              sensors=fused, gate=fu["gate"], drop_ratio=fu["drop_ratio"],
-                              clk_bound=fu["clk_bound"])
+    sensors = [e for name, e in ests.items() if name in fused]
+    return make_estimator("per-sample", sensors, T0=suite.T0, w0=float(source.initial_rate), method=fu["method"],
+                          gate=fu["gate"], drop_ratio=fu["drop_ratio"], r=float(r))
 
 
 def _build_controller(cfg: RunConfig, reference):

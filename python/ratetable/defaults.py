@@ -13,7 +13,8 @@ from __future__ import annotations
 
 __all__ = ["LOOP", "CONTROLLER", "SENSORS", "FUSION", "RUN", "REFERENCE", "SEGMENT", "DISTURBANCE",
            "SOURCE", "SOURCE_KINDS", "SOURCE_LOOPS", "SOLVERS", "RK4_BACKENDS", "FEEDBACKS",
-           "FUSION_METHODS"]
+           "FUSION_METHODS", "FUSION_ONLINE", "FUSION_LSQ", "FUSION_PM", "VALIDATION", "ESTIMATORS",
+           "SENSOR_KINDS"]
 
 #: ``[source] kind`` values: the table the loop talks to (:mod:`ratetable.source`).
 SOURCE_KINDS = ("fmu", "recorded", "remote")
@@ -27,6 +28,10 @@ RK4_BACKENDS = ("c", "python")
 FEEDBACKS = ("gyro_w", "w", "w_est")
 #: Per-sample fusion blocks (:data:`ratetable.fusion.METHODS`).
 FUSION_METHODS = ("lsq", "ml", "pm")
+#: Built-in streaming estimators, ``[fusion] estimator`` (:func:`ratetable.estimators.stream.estimator_names`).
+ESTIMATORS = ("per-sample",)
+#: Sensor kinds, ``[sensors.<name>] kind`` (:data:`ratetable.sensors.KINDS`).
+SENSOR_KINDS = ("encoder", "gyro", "tangential", "centripetal")
 
 #: ``[source]``: the table the loop talks to.
 SOURCE = {
@@ -78,6 +83,43 @@ FUSION = {
     "gate": 1e-9,              # tail probability of each law outside its plausible interval
     "drop_ratio": 100.0,       # leave out a sensor whose law's std exceeds this times the smallest
     "clk_bound": 0.0,          # bound of the reference clock's relative error [1]
+}
+
+#: Keyword defaults of the per-sample fusion in the loop (``ratetable.fusion.online.FusedRateEstimator``).
+FUSION_ONLINE = {
+    "method": FUSION["method"],
+    "r": 0.1,                  # m, accelerometer radius when no table states it
+    "w0": 0.0,                 # rad/s, known rate at sample 0 (the table at rest)
+    "gate": FUSION["gate"],
+    "drop_ratio": FUSION["drop_ratio"],
+    "clk_bound": FUSION["clk_bound"],
+    "max_blocks": 512,         # fusion blocks kept in the cache (one per combination of law bins)
+}
+
+#: Keyword defaults of the least-squares block (``ratetable.fusion.lsq``).
+FUSION_LSQ = {
+    "gate": 1e-9,              # tail probability of the consistency gate
+}
+
+#: Keyword defaults of the posterior-mean block (``ratetable.fusion.posterior``).
+FUSION_PM = {
+    "gate": 1e-9,
+    "grid_spacing": 1.0,       # screening grid spacing [feature scales of the sharpest law]
+    "fine_spacing": 0.25,      # quadrature spacing [feature scales]
+    "max_grid": 257,           # screening points per sample, at most
+    "max_fine": 1025,          # quadrature points per sample, at most
+    "backend": "c",            # "c" (compiled kernel) | "numpy"
+    "mass_drop": 40.0,         # nats below the maximum left out of the integrals
+}
+
+#: ``ratetable validate-fusion``: the default study (``ratetable.fusion.validation``).
+VALIDATION = {
+    "rates_dps": (0.001, 0.01, 0.1, 1.0, 10.0, 100.0),   # true rates [deg/s]
+    "gyros": ("nav-fog", "tactical-fog"),                # gyro grades
+    "T0s": (1e-3, 1e-2),                                 # sample periods [s]
+    "tau": 0.1,                # s, time since the tangential integration started from rest
+    "r": 0.1,                  # m, accelerometer radius
+    "clk_bound": 1e-7,         # bound of the reference clock's relative error [1]
 }
 
 #: ``[run]``: naming and output.

@@ -52,7 +52,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ratetable.errors import ConfigError
-from ratetable.estimators.base import RateEstimate, uniform_sum_law
+from ratetable.estimators.base import (W_FLOOR, Conditions, RateEstimate, SensorEstimator, bin_centre, coarse_bin,
+                                       log_bin, uniform_sum_law)
 from ratetable.sensors import AccelerometerGrade
 from ratetable.stats import UniformNormal
 from ratetable.units import G0
@@ -66,9 +67,22 @@ def _check_common(name: str, T0: float, r: float, M_hat: float, K_hat: float) ->
             raise ConfigError(f"{name}.{key} must be finite and > 0, got {v!r}")
 
 
-@dataclass(frozen=True)
-class TangentialRate:
+@dataclass(eq=False)
+class TangentialRate(SensorEstimator):
     """Rate by integrating the tangential acceleration from a known initial rate.
+
+    As a :class:`~ratetable.estimators.base.SensorEstimator` (streaming) it
+    reads the acceleration *at* each sample instant (the FMU's ``acc_t``,
+    not a period mean) and integrates by the trapezoid rule,
+
+        w_t[k] = w_t[k-1] + c T0 (acc_t[k-1] + acc_t[k]) / 2
+
+    (:meth:`rate`'s rectangle rule on the pair means; the bias and noise
+    terms of :meth:`law` are unchanged to first order); its memory is the
+    running integral and the previous reading, from ``w0`` at sample 0
+    (no estimate there).  Conditions: the elapsed time and the rate change
+    ``w - w0`` (binned as 0 where its terms are below 1 % of the noise std,
+    :attr:`rate_floor`).
 
     Parameters
     ----------
@@ -83,6 +97,10 @@ class TangentialRate:
         Bound of the reference clock's relative error [1].
     sigma_w0 : float
         Standard deviation of the known initial rate [rad/s] (0: exact, e.g. at rest).
+    name : str
+        Name of the estimate.
+    channel : str
+        Frame channel of the reading [g].
     """
 
     grade: AccelerometerGrade
@@ -92,12 +110,53 @@ class TangentialRate:
     K_hat: float = 1.0
     clk_bound: float = 0.0
     sigma_w0: float = 0.0
+    name: str = "acc_t"
+    channel: str = "acc_t"
+
+    kind = "rate"
+    needs = ("elapsed", "rate_change")
 
     def __post_init__(self) -> None:
         _check_common("TangentialRate", self.T0, self.r, self.M_hat, self.K_hat)
         if not (self.clk_bound >= 0 and self.sigma_w0 >= 0):
             raise ConfigError(f"TangentialRate: clk_bound and sigma_w0 must be >= 0, got "
                               f"{self.clk_bound!r}, {self.sigma_w0!r}")
+        g = self.grade
+        k_t = g.sf_bound + g.mount_bound + self.clk_bound
+        self.rate_floor = 0.01 * self.c * g.noise_rw * math.sqrt(self.T0) / k_t if k_t > 0 else math.inf
+        self._ct = self.c * self.T0  # rad/s per g of one period's mean acceleration
+        self.start()
+
+    @property
+    def channels(self) -> tuple:
+        return (self.channel,)
+
+    # -- the per-sensor interface (SensorEstimator)
+    def start(self, w0: float = 0.0) -> None:
+        self._w_t = float(w0)
+        self._acc_prev = math.nan
+
+    def observe(self, frame, c: Conditions) -> float | None:
+        a = self._read(frame, self.channel)
+        y = None
+        if c.k:
+            # trapezoid: w_t[k] = w_t[k-1] + c T0 (acc_t[k-1] + acc_t[k]) / 2
+            self._w_t += self._ct * 0.5 * (self._acc_prev + a)
+            y = self._w_t
+        self._acc_prev = a
+        return y
+
+    def law_key(self, c: Conditions):
+        return (log_bin(c.k * c.T0, 0.0), log_bin(c.w - c.w0, self.rate_floor))
+
+    def coarse_key(self, key):
+        return (coarse_bin(key[0]), coarse_bin(key[1]))
+
+    def law_at(self, key, width: int = 1) -> UniformNormal:
+        return self.law(bin_centre(key[0], width), bin_centre(key[1], width))
+
+    def law_for(self, c: Conditions) -> UniformNormal:
+        return self.law(c.elapsed, c.w - c.w0)
 
     @property
     def c(self) -> float:
@@ -152,9 +211,12 @@ class TangentialIntegrator:
         return RateEstimate(self.w, e.law(self.k * e.T0, wr - self.w0), "rate")
 
 
-@dataclass(frozen=True)
-class CentripetalRate:
-    """``|w|`` from the centripetal acceleration by square root.
+@dataclass(eq=False)
+class CentripetalRate(SensorEstimator):
+    """``|w|`` from the centripetal acceleration by square root (a ``SensorEstimator``, kind "magnitude").
+
+    Conditions: the rate; no estimate where ``|w| <`` :meth:`min_rate` (the
+    linearised law does not hold) or the reading gives no square root.
 
     Parameters
     ----------
@@ -167,6 +229,10 @@ class CentripetalRate:
         Calibrated scale factor and mounting coefficient [1].
     max_rel : float
         Largest ``c (d + 4 sigma_n) / w^2`` at which the linearised law is trusted.
+    name : str
+        Name of the estimate.
+    channel : str
+        Frame channel of the reading [g].
     """
 
     grade: AccelerometerGrade
@@ -175,11 +241,39 @@ class CentripetalRate:
     M_hat: float = 1.0
     K_hat: float = 1.0
     max_rel: float = 0.1
+    name: str = "acc_c"
+    channel: str = "acc_c"
+
+    kind = "magnitude"
+    needs = ("rate",)
 
     def __post_init__(self) -> None:
         _check_common("CentripetalRate", self.T0, self.r, self.M_hat, self.K_hat)
         if not (0 < self.max_rel < 1):
             raise ConfigError(f"CentripetalRate.max_rel must be in (0, 1), got {self.max_rel!r}")
+        self._wmin = self.min_rate()
+
+    @property
+    def channels(self) -> tuple:
+        return (self.channel,)
+
+    # -- the per-sensor interface (SensorEstimator)
+    def observe(self, frame, c: Conditions) -> float | None:
+        a = self._read(frame, self.channel)
+        if abs(c.w) >= self._wmin:
+            w = self.rate(a)
+            if math.isfinite(w):
+                return w
+        return None
+
+    def law_key(self, c: Conditions):
+        return log_bin(c.w, W_FLOOR)
+
+    def law_at(self, key, width: int = 1) -> UniformNormal:
+        return self.law(bin_centre(key, width))
+
+    def law_for(self, c: Conditions) -> UniformNormal:
+        return self.law(c.w)
 
     @property
     def c(self) -> float:
@@ -210,11 +304,11 @@ class CentripetalRate:
         bounds = (c * g.bias_bound / (2.0 * aw), 0.5 * aw * g.sf_bound, 0.5 * aw * g.mount_bound)
         return uniform_sum_law(bounds, c * sn / (2.0 * aw), loc)
 
-    def estimate(self, acc_c: float, w_ref: float | None = None) -> RateEstimate:
-        """Estimate and law at ``w_ref`` (default: the estimate); ``valid`` False where the law fails."""
-        w = float(self.rate(acc_c))
-        wr = w if w_ref is None else abs(float(w_ref))
-        wmin = self.min_rate()
+    def estimate(self, frame, c: Conditions) -> RateEstimate:
+        """Estimate and law at ``|c.w|``; ``valid`` False (with the estimate kept) where the law fails."""
+        w = float(self.rate(self._read(frame, self.channel)))
+        wr = abs(c.w)
+        wmin = self._wmin
         if not (math.isfinite(w) and math.isfinite(wr) and wr >= wmin):
             law = self.law(max(wr, wmin) if math.isfinite(wr) else wmin)
             return RateEstimate(w, law, "magnitude", False,

@@ -35,16 +35,20 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ratetable.errors import ConfigError
-from ratetable.estimators.base import RateEstimate
+from ratetable.estimators.base import (Conditions, RateEstimate, SensorEstimator, bin_centre, coarse_bin,
+                                       log_bin)
 from ratetable.sensors import EncoderGrade, dA0
 from ratetable.stats import PolyGaussian
 
 __all__ = ["EncoderRate"]
 
 
-@dataclass(frozen=True)
-class EncoderRate:
-    """Rate from two consecutive encoder angles.
+TWO_PI = 2.0 * math.pi
+
+
+@dataclass(eq=False)
+class EncoderRate(SensorEstimator):
+    """Rate from two consecutive encoder angles (a :class:`~ratetable.estimators.base.SensorEstimator`).
 
     Parameters
     ----------
@@ -59,6 +63,15 @@ class EncoderRate:
     correct_systematic : bool
         Subtract the grade's harmonic systematic error ``dA0`` (a calibrated
         property of the unit) before differencing.
+    name : str
+        Name of the estimate.
+    channel : str
+        Frame channel of the angle reading [rad].
+
+    Conditions: the angular-law sectors of its two readings (kept from the
+    previous sample: the estimator's memory) and the rate (clock term,
+    binned as 0 below 1 % of the noise std, :attr:`rate_floor`).  No
+    estimate at sample 0.
     """
 
     grade: EncoderGrade
@@ -66,6 +79,11 @@ class EncoderRate:
     d_clk: float = 0.0
     clk_bound: float = 0.0
     correct_systematic: bool = True
+    name: str = "encoder"
+    channel: str = "enc_phi"
+
+    kind = "rate"
+    needs = ("angles", "rate")
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.T0) and self.T0 > 0):
@@ -74,6 +92,15 @@ class EncoderRate:
             raise ConfigError(f"EncoderRate.d_clk must be finite and |d_clk| < 0.5, got {self.d_clk!r}")
         if not (math.isfinite(self.clk_bound) and self.clk_bound >= 0):
             raise ConfigError(f"EncoderRate.clk_bound must be >= 0, got {self.clk_bound!r}")
+        enc_sd = min(self.grade.error_law(0.0).sigmas) * math.sqrt(2.0) / self.T0
+        self.rate_floor = 0.01 * enc_sd / self.clk_bound if self.clk_bound > 0 else math.inf
+        self._sel = self.grade.random_law
+        self._sectors = [(s.lo, s.hi) for s in self._sel.sectors]
+        self.start()
+
+    @property
+    def channels(self) -> tuple:
+        return (self.channel,)
 
     @property
     def period(self) -> float:
@@ -108,12 +135,51 @@ class EncoderRate:
         m, s = zip(*comps)
         return PolyGaussian(tuple(comps.values()), m, s).scaled(1.0 / self.period)
 
-    def estimate(self, phi_prev: float, phi: float, w_ref: float | None = None) -> RateEstimate:
-        """Estimate and law; the law's clock term uses ``w_ref`` (default: the estimate)."""
-        w = float(self.rate(phi_prev, phi))
-        wr = w if w_ref is None else float(w_ref)
-        law = self.law(phi_prev, phi, wr)
-        clk = abs(wr) * self.clk_bound
+    # -- the per-sensor interface (SensorEstimator)
+    def start(self, w0: float = 0.0) -> None:
+        self._prev, self._sec_prev = math.nan, -1
+        self._secs = self._angles = None
+
+    def observe(self, frame, c: Conditions) -> float | None:
+        a = self._read(frame, self.channel)
+        sec = self._sel.index_of(a)
+        y = None
+        if c.k:
+            y = self.rate(self._prev, a)
+            self._secs, self._angles = (self._sec_prev, sec), (self._prev, a)
+        self._prev, self._sec_prev = a, sec
+        return y
+
+    def law_key(self, c: Conditions):
+        return (*self._secs, log_bin(c.w, self.rate_floor))
+
+    def coarse_key(self, key):
+        i0, i1, wb = key
+        return (i0, i1, coarse_bin(wb))
+
+    def law_at(self, key, width: int = 1) -> PolyGaussian:
+        # a representative angle of each sector index: the law depends only on the sectors (and |w| via the clock)
+        i0, i1, wb = key
+        return self.law(self.sector_angle(i0), self.sector_angle(i1), bin_centre(wb, width))
+
+    def law_for(self, c: Conditions) -> PolyGaussian:
+        return self.law(*self._angles, c.w)
+
+    def sector_angle(self, i: int) -> float:
+        """An angle [rad] where law index ``i`` of the grade's angular law holds."""
+        if i == 0:
+            grid = np.linspace(0.0, TWO_PI, 7200, endpoint=False)
+            return float(grid[np.flatnonzero(self._sel.index(grid) == 0)[0]])
+        lo, hi = self._sectors[i - 1]
+        return (lo + ((hi - lo) % TWO_PI) / 2) % TWO_PI
+
+    def estimate(self, frame, c: Conditions) -> RateEstimate:
+        """Estimate and law at the two readings' angles and ``c.w``; invalid (NaN) at sample 0."""
+        w = self.observe(frame, c)
+        if w is None:
+            return RateEstimate(math.nan, None, "rate", False, "encoder: no difference at the first sample")
+        law = self.law_for(c)
+        clk = abs(c.w) * self.clk_bound
         note = ""
         if clk > 0.5 * min(law.sigmas):
             note = f"clock term |w| clk_bound = {clk:.3g} rad/s not small against the noise; law shape approximate"

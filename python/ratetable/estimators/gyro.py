@@ -26,16 +26,16 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ratetable.errors import ConfigError
-from ratetable.estimators.base import RateEstimate, uniform_sum_law
+from ratetable.estimators.base import Conditions, RateEstimate, SensorEstimator, bin_centre, log_bin, uniform_sum_law
 from ratetable.sensors import GyroGrade
 from ratetable.stats import UniformNormal
 
 __all__ = ["GyroRate"]
 
 
-@dataclass(frozen=True)
-class GyroRate:
-    """Scale-factor-corrected gyro rate.
+@dataclass(eq=False)
+class GyroRate(SensorEstimator):
+    """Scale-factor-corrected gyro rate (a :class:`~ratetable.estimators.base.SensorEstimator`).
 
     Parameters
     ----------
@@ -47,12 +47,25 @@ class GyroRate:
     b_hat : float
         Calibrated bias [rad/s] (0: the run-to-run bias is unknown, the law's
         uniform part covers it).
+    name : str
+        Name of the estimate (fusion, statistics).
+    channel : str
+        Frame channel of the reading [rad/s].
+
+    Conditions: the rate (the scale-factor term).  A rate whose term
+    ``|w| sf_bound`` is below 1 % of the noise std is binned as 0
+    (:attr:`rate_floor`): the variance changes by < 1e-4 relative.
     """
 
     grade: GyroGrade
     T0: float
     M_hat: float = 1.0
     b_hat: float = 0.0
+    name: str = "gyro"
+    channel: str = "gyro_w"
+
+    kind = "rate"
+    needs = ("rate",)
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.T0) and self.T0 > 0):
@@ -61,6 +74,12 @@ class GyroRate:
             raise ConfigError(f"GyroRate.M_hat must be > 0, got {self.M_hat!r}")
         if not math.isfinite(self.b_hat):
             raise ConfigError(f"GyroRate.b_hat must be finite, got {self.b_hat!r}")
+        g = self.grade
+        self.rate_floor = 0.01 * g.noise_sigma(self.T0) / g.sf_bound if g.sf_bound > 0 else math.inf
+
+    @property
+    def channels(self) -> tuple:
+        return (self.channel,)
 
     def rate(self, gyro_w: ArrayLike) -> np.ndarray | float:
         """Rate estimate [rad/s] from gyro readings [rad/s]."""
@@ -81,14 +100,26 @@ class GyroRate:
         return uniform_sum_law((g.bias_bound / self.M_hat, aw * g.sf_bound), math.sqrt(sigma * sigma + mis_var),
                                mis_mean)
 
-    def estimate(self, gyro_w: float, w_ref: float | None = None) -> RateEstimate:
-        """Estimate and law; the scale-factor term uses ``w_ref`` (default: the estimate)."""
-        w = float(self.rate(gyro_w))
-        wr = w if w_ref is None else float(w_ref)
-        law = self.law(wr)
+    # -- the per-sensor interface (SensorEstimator)
+    def observe(self, frame, c: Conditions) -> float:
+        return self.rate(self._read(frame, self.channel))
+
+    def law_key(self, c: Conditions):
+        return log_bin(c.w, self.rate_floor)
+
+    def law_at(self, key, width: int = 1) -> UniformNormal:
+        return self.law(bin_centre(key, width))
+
+    def law_for(self, c: Conditions) -> UniformNormal:
+        return self.law(c.w)
+
+    def estimate(self, frame, c: Conditions) -> RateEstimate:
+        """Estimate and law at ``c.w``; the note says when the UniformNormal folding is coarse."""
+        w = self.observe(frame, c)
+        law = self.law(c.w)
         note = ""
         g = self.grade
-        folded = min(g.bias_bound / self.M_hat, abs(wr) * g.sf_bound)
+        folded = min(g.bias_bound / self.M_hat, abs(c.w) * g.sf_bound)
         if folded > 0.5 * g.noise_sigma(self.T0):
             note = "two comparable uniform terms (bias, scale factor): trapezoid approximated by UniformNormal"
         return RateEstimate(w, law, "rate", True, note)

@@ -93,13 +93,19 @@ class Estimate:
     method : str
         ``"ml"``, ``"lsq"`` or ``"pm"``.
     status : dict of str to str
-        Per sensor: ``"used"``, ``"missing"``, ``"degraded"`` or ``"gated"``.
+        Per sensor: ``"used"``, ``"missing"``, ``"degraded"`` or ``"gated"``
+        (a streaming estimator adds ``"dropped"``: negligible information,
+        and ``"unavailable"``: no estimate at this sample).
     residual : dict of str to float
         Per sensor ``y - h(w)`` [rad/s] (NaN when the reading is missing).
     loglik : float
         Summed log-likelihood of the used readings at ``w`` (NaN for LSQ).
     flags : tuple of str
-        Any of ``"gated"``, ``"ambiguous"``, ``"no_data"``.
+        Any of ``"gated"``, ``"ambiguous"``, ``"no_data"`` (a streaming
+        estimator adds ``"held"``: no estimate, the previous one repeated).
+    notes : dict of str to str, optional
+        Why a sensor was not used, per sensor (a streaming estimator's
+        ``"dropped"`` and ``"unavailable"`` statuses; None: no notes).
     """
 
     w: float
@@ -110,14 +116,15 @@ class Estimate:
     residual: dict
     loglik: float
     flags: tuple = ()
+    notes: dict | None = None
 
     @classmethod
-    def _make(cls, w, lo, hi, method, status, residual, loglik, flags) -> "Estimate":
+    def _make(cls, w, lo, hi, method, status, residual, loglik, flags, notes=None) -> "Estimate":
         # the frozen dataclass __init__ costs ~2.5 us (object.__setattr__ per field), a tenth of the
         # streaming budget; the streaming path fills the instance dict directly (same object)
         e = cls.__new__(cls)
         e.__dict__.update(w=w, lo=lo, hi=hi, method=method, status=status, residual=residual, loglik=loglik,
-                          flags=flags)
+                          flags=flags, notes=notes)
         return e
 
 

@@ -112,13 +112,20 @@ class LoopRunner:
         data = block.data
         prog = self.progress
         nan = math.nan
+        est_update = est.update if est is not None else None
+        isfinite = math.isfinite
+        w_held = nan
         for k in range(n):
             read(block, k)
             row = data[k].tolist()
             tk = row[0]
             meas = dict(zip(names, row))
-            if est is not None:
-                meas["w_est"] = w_est[k] = est(tk, meas)
+            if est_update is not None:
+                # the streaming estimator protocol (ratetable.estimators.stream): a non-finite estimate holds
+                w = est_update(meas).w
+                if isfinite(w):
+                    w_held = w
+                meas["w_est"] = w_est[k] = w_held
             v = update(tk, meas)
             write(v)
             v_cmd[k] = v
