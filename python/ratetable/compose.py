@@ -48,29 +48,43 @@ __all__ = ["Run", "build_run", "build_reference", "build_suite", "run_job", "Job
 #: Files of a run folder (plots: :data:`ratetable.report.plots.PLOTS`).
 FILES = ("recording.csv", "config.toml", "summary.json")
 
-#: ``[sensors]`` key -> (suite role, grade class name).
-_GRADE_KEYS = {"gyro": "GyroGrade", "acc_t": "AccelerometerGrade", "acc_c": "AccelerometerGrade",
-               "encoder": "EncoderGrade"}
-
-
 # --------------------------------------------------------------------------- parts
-def build_suite(cfg: RunConfig):
-    """The sensor suite of ``[sensors]`` (grades) at the loop period; names and kinds checked."""
+def _grade(cfg: RunConfig, where: str, name: str, cls_name: str):
     from ratetable import sensors
 
-    grades = {}
-    for key, cls_name in _GRADE_KEYS.items():
-        name = cfg.sensors[key]
-        g = sensors.GRADES.get(name)
-        ok = sorted(n for n, x in sensors.GRADES.items() if type(x).__name__ == cls_name)
-        if g is None:
-            raise ConfigError(f"{cfg.where('sensors', key)}: unknown sensor grade; {cls_name} grades: "
-                              f"{', '.join(ok)}, got {name!r}")
-        if type(g).__name__ != cls_name:
-            raise ConfigError(f"{cfg.where('sensors', key)}: is a {type(g).__name__}, not a {cls_name}; "
-                              f"{cls_name} grades: {', '.join(ok)}, got {name!r}")
-        grades[key] = g
-    return sensors.SensorSuite(T0=1.0 / cfg.loop["rate"], **grades)
+    g = sensors.GRADES.get(name)
+    ok = sorted(n for n, x in sensors.GRADES.items() if type(x).__name__ == cls_name)
+    if g is None:
+        raise ConfigError(f"{where}: unknown sensor grade; {cls_name} grades: {', '.join(ok)}, got {name!r}")
+    if type(g).__name__ != cls_name:
+        raise ConfigError(f"{where}: is a {type(g).__name__}, not a {cls_name}; {cls_name} grades: "
+                          f"{', '.join(ok)}, got {name!r}")
+    return g
+
+
+def build_suite(cfg: RunConfig):
+    """The sensor suite of ``[sensors]`` at the loop period: the FMU's four sensors (grades) and the
+    ``[sensors.<name>]`` sensors it does not have; names and kinds checked."""
+    from ratetable import sensors
+
+    grades = {role: _grade(cfg, cfg.where("sensors", role), cfg.sensors[role], sensors.KINDS[kind].grade)
+              for role, (kind, *_) in sensors.ROLES.items()}
+    extra = []
+    for name, t in _extra_tables(cfg).items():
+        g = _grade(cfg, f"{cfg.origin}: [sensors.{name}] grade", t["grade"], sensors.KINDS[t["kind"]].grade)
+        try:
+            extra.append(sensors.SensorSpec(name, t["kind"], g))
+        except ConfigError as exc:
+            raise ConfigError(f"{cfg.origin}: [sensors.{name}]: {exc}") from None
+    try:
+        return sensors.SensorSuite(T0=1.0 / cfg.loop["rate"], extra=tuple(extra), **grades)
+    except ConfigError as exc:
+        raise ConfigError(f"{cfg.where('sensors')}: {exc}") from None
+
+
+def _extra_tables(cfg: RunConfig) -> dict:
+    """``[sensors.<name>]`` tables of the config (sensors the FMU does not have)."""
+    return {k: v for k, v in cfg.sensors.items() if isinstance(v, dict)}
 
 
 def build_reference(cfg: RunConfig):
@@ -108,7 +122,7 @@ def _build_source(cfg: RunConfig, suite, fmu_path):
                           f"(only 'fmu'), got {kind!r}")
     from ratetable.plant.plant import Plant
     from ratetable.sensors import SensorRun
-    from ratetable.source.fmu_table import FmuTable
+    from ratetable.source.fmu_table import ExtraReadings, FmuTable
     from ratetable.source.noise import SensorNoise
 
     lp, sn = cfg.loop, cfg.sensors
@@ -127,13 +141,16 @@ def _build_source(cfg: RunConfig, suite, fmu_path):
             if k in drawn:
                 raise ConfigError(f"{cfg.where('plant', k)}: drawn per run by the virtual sensors "
                                   f"([sensors] enabled = true); set enabled = false to fix it by hand")
-        return FmuTable(plant, noise=noise, tau_dist=cfg.disturbance["torque"], parameters=cfg.plant)
+        extra = ExtraReadings(suite, seed=sn["seed"], ideal=not sn["enabled"]) if suite.extra else None
+        return FmuTable(plant, noise=noise, tau_dist=cfg.disturbance["torque"], parameters=cfg.plant, extra=extra)
     except BaseException:
         plant.close()
         raise
 
 
 def _build_estimator(cfg: RunConfig, suite, source):
+    """The streaming estimator of ``[fusion]`` over the fused sensors of the suite."""
+    from ratetable.estimators import ROLE_ESTIMATES, suite_estimators
     from ratetable.estimators.stream import make_estimator
 
     fu = cfg.fusion
@@ -141,13 +158,15 @@ def _build_estimator(cfg: RunConfig, suite, source):
     if r is None:
         raise ConfigError(f"{cfg.where('fusion')}: the table source does not state the accelerometers' "
                           f"radius 'r' that the fused estimate needs")
-    from ratetable.estimators import suite_estimators
-
     ests = suite_estimators(suite, float(r), clk_bound=fu["clk_bound"])
-    fused = ["gyro"] + [s for s in ("encoder", "acc_t", "acc_c") if fu[s]]
+    fused = [ROLE_ESTIMATES[role] for role in ("encoder", "gyro", "acc_t", "acc_c") if fu[role]]
+    fused += [name for name, t in _extra_tables(cfg).items() if t["fuse"]]
+    if not fused:
+        raise ConfigError(f"{cfg.where('fusion')}: no sensor is fused (gyro, encoder, acc_t, acc_c are false and "
+                          f"no [sensors.<name>] has fuse = true)")
     sensors = [e for name, e in ests.items() if name in fused]
-    return make_estimator("per-sample", sensors, T0=suite.T0, w0=float(source.initial_rate), method=fu["method"],
-                          gate=fu["gate"], drop_ratio=fu["drop_ratio"], r=float(r))
+    options = {"method": fu["method"], "gate": fu["gate"], "drop_ratio": fu["drop_ratio"], "r": float(r)}
+    return make_estimator(fu["estimator"], sensors, T0=suite.T0, w0=float(source.initial_rate), **options)
 
 
 def _build_controller(cfg: RunConfig, reference):

@@ -14,7 +14,7 @@ from __future__ import annotations
 __all__ = ["LOOP", "CONTROLLER", "SENSORS", "FUSION", "RUN", "REFERENCE", "SEGMENT", "DISTURBANCE",
            "SOURCE", "SOURCE_KINDS", "SOURCE_LOOPS", "SOLVERS", "RK4_BACKENDS", "FEEDBACKS",
            "FUSION_METHODS", "FUSION_ONLINE", "FUSION_LSQ", "FUSION_PM", "VALIDATION", "ESTIMATORS",
-           "SENSOR_KINDS"]
+           "SENSOR_KINDS", "SENSOR_EXTRA"]
 
 #: ``[source] kind`` values: the table the loop talks to (:mod:`ratetable.source`).
 SOURCE_KINDS = ("fmu", "recorded", "remote")
@@ -73,11 +73,18 @@ SENSORS = {
     "encoder": "encoder-0.3as",
 }
 
+#: One ``[sensors.<name>]`` table: a sensor the FMU does not have (readings from the Python sensor model).
+SENSOR_EXTRA = {
+    "fuse": True,              # fused into w_est (with [fusion]'s own switches for the FMU's sensors)
+}
+
 #: ``[fusion]``: the fused rate estimate in the loop (``ratetable.fusion.online``), used when
 #: ``[loop] feedback = "w_est"``.
 FUSION = {
-    "method": "pm",            # "lsq" | "ml" | "pm" (ratetable.fusion.METHODS)
-    "encoder": True,           # sensors fused (the gyro always is)
+    "estimator": "per-sample", # streaming estimator (ratetable.estimators.stream registry)
+    "method": "pm",            # "lsq" | "ml" | "pm" (ratetable.fusion.METHODS), of the per-sample estimator
+    "gyro": True,              # the FMU's sensors fused ([sensors.<name>] fuse: the extra ones)
+    "encoder": True,
     "acc_t": True,
     "acc_c": True,
     "gate": 1e-9,              # tail probability of each law outside its plausible interval

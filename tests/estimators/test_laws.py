@@ -94,11 +94,20 @@ def test_centripetal_law_widens_as_one_over_w(runs):
 
 
 def test_centripetal_invalid_below_min_rate():
+    from ratetable.estimators import Conditions
+
     est = CentripetalRate(SERVO_ACCELEROMETER, T0, R)
-    low = est.estimate(SERVO_ACCELEROMETER.bias_bound, w_ref=0.1 * est.min_rate())
+    at = lambda w: Conditions(T0, w=w)  # noqa: E731  (the rate the law is stated at)
+    frame = lambda a: {"acc_c": a}  # noqa: E731
+    low = est.estimate(frame(SERVO_ACCELEROMETER.bias_bound), at(0.1 * est.min_rate()))
     assert not low.valid and "not valid" in low.note
-    assert est.estimate(-1e-3).valid is False  # negative reading: no square root
-    assert est.estimate(R * 4.0 / 9.80665, w_ref=2.0).valid
+    assert est.estimate(frame(-1e-3), at(2.0)).valid is False  # negative reading: no square root
+    ok = est.estimate(frame(R * 4.0 / 9.80665), at(2.0))
+    assert ok.valid and ok.w == pytest.approx(2.0, rel=1e-12) and ok.kind == "magnitude"
+    # the streaming form agrees: an estimate exactly where it is valid
+    assert est.observe(frame(R * 4.0 / 9.80665), at(2.0)) == ok.w
+    assert est.observe(frame(SERVO_ACCELEROMETER.bias_bound), at(0.1 * est.min_rate())) is None
+    assert est.observe(frame(-1e-3), at(2.0)) is None
 
 
 def test_encoder_law_bimodal_sector(runs):

@@ -1,4 +1,4 @@
-"""The fusion block in the closed loop (FusedRateEstimator) against the real FMU.
+"""The per-sample fusion in the closed loop (FusedRateEstimator, the streaming protocol) against the real FMU.
 
 Tolerances, derived not fitted:
 
@@ -115,17 +115,38 @@ def test_other_methods_in_the_loop_are_stable_and_replay(table_fmu, method):
 
 def test_bad_input_is_named():
     est = FusedRateEstimator(suite())
-    m = {"enc_phi": 0.0, "gyro_w": 0.0, "acc_t": 0.0, "acc_c": 0.0}
-    est(0.0, m)
+    m = {"t": 0.0, "enc_phi": 0.0, "gyro_w": 0.0, "acc_t": 0.0, "acc_c": 0.0}
+    est.update(m)
     with pytest.raises(ConfigError, match="not one period"):
-        est(0.002, m)
+        est.update({**m, "t": 0.002})
     est.reset()
     with pytest.raises(ConfigError, match="'acc_c' missing"):
-        est(0.0, {k: v for k, v in m.items() if k != "acc_c"})
+        est.update({k: v for k, v in m.items() if k != "acc_c"})
+    est.reset()
+    with pytest.raises(ConfigError, match="no time channel"):
+        est.update({k: v for k, v in m.items() if k != "t"})
     with pytest.raises(ConfigError, match="fusion method"):
         FusedRateEstimator(suite(), method="kalman")
     with pytest.raises(ConfigError, match="subset"):
         FusedRateEstimator(suite(), sensors=["gyro", "lidar"])
+
+
+def test_every_sensor_has_a_status_and_a_reason():
+    """Sample 0 has no encoder difference and no integral: 'unavailable', with the reason; later ones used."""
+    est = FusedRateEstimator(suite(), method="lsq")
+    m = {"t": 0.0, "enc_phi": 0.0, "gyro_w": 0.0, "acc_t": 0.0, "acc_c": 0.0}
+    e0 = est.update(m)
+    assert e0.status == {"encoder": "unavailable", "gyro": "used", "acc_t": "unavailable", "acc_c": "unavailable"}
+    assert set(e0.notes) == {"encoder", "acc_t", "acc_c"}
+    e1 = est.update({**m, "t": DT})
+    # one period into the integration the tangential estimate is so sharp that a coarser sensor carries less
+    # than 1/drop_ratio^2 of the information: dropped, with the reason
+    assert e1.status["acc_t"] == "used" and "dropped" in e1.status.values()
+    assert all("drop_ratio" in e1.notes[n] for n, v in e1.status.items() if v == "dropped")
+    # at rest the centripetal law does not hold (|w| below its minimum rate): unavailable, never fused
+    assert e1.status["acc_c"] == "unavailable"
+    frames = [{**m, "t": k * DT} for k in range(5)]
+    assert [e.w for e in est.batch(frames)] == [e.w for e in FusedRateEstimator(suite(), method="lsq").batch(frames)]
 
 
 
@@ -140,3 +161,59 @@ def test_runner_resets_the_estimator_between_runs(table_fmu):
         b = runner.run(0.3)["w_est"]
     assert np.all(np.isfinite(a))
     np.testing.assert_array_equal(a, b)
+
+
+TWO_GYROS = """
+[run]
+name = "two-gyros"
+duration = {duration}
+[loop]
+feedback = "w_est"
+[sensors]
+seed = {seed}
+gyro = "tactical-fog"
+[sensors.gyro2]
+kind = "gyro"
+grade = "nav-fog"
+[fusion]
+method = "pm"
+acc_t = false
+acc_c = false
+[reference]
+segments = [{{kind = "ramp", rate_dps = 1.0, duration = 0.2}}, {{rate_dps = 1.0, duration = {hold}}}]
+"""
+
+
+def test_two_gyros_and_an_encoder_from_config_only(table_fmu):
+    """A suite the FMU does not have (a second gyro of another grade; no accelerometers), set up by the config
+    alone: the second gyro's readings come from the Python sensor model on the FMU's truth, and the fused error
+    matches its law as the four-sensor suite's does (tolerance as above: the nav-grade gyro dominates; its
+    noise 1.8e-5 rad/s per sample against a bias bound 2.4e-8: errors close to independent)."""
+    from ratetable.compose import build_run
+    from ratetable.config.loader import loads
+
+    e, eg2, sd = [], [], []
+    for seed in (3, 4, 5):
+        cfg = loads(TWO_GYROS.format(seed=seed, duration=1.0, hold=0.8), "two_gyros.toml")
+        with build_run(cfg, fmu_path=table_fmu) as run:
+            rec = run.execute()
+            est = run.estimator
+            assert est.sensors == ("encoder", "gyro", "gyro2")
+            st, h = est.stats(), est.history()
+        assert "gyro2_w" in rec.columns and "acc_t" in rec.columns  # the FMU's accelerometers: recorded, not fused
+        assert st["used"]["gyro2"] == len(rec) and st["used"]["encoder"] > 0.9 * len(rec) and st["held"] == 0
+        assert set(st["used"]) == {"encoder", "gyro", "gyro2"}
+        check_stable(rec, math.sqrt(np.mean(h["sd_pred"] ** 2)))
+        k = slice(1, None)
+        e.append((rec["w_est"] - rec["w"])[k])
+        eg2.append((rec["gyro2_w"] - rec["w"])[k])
+        sd.append(h["sd_pred"][k])
+    e, eg2, sd = map(np.concatenate, (e, eg2, sd))
+    rms, pred = math.sqrt(np.mean(e**2)), math.sqrt(np.mean(sd**2))
+    assert rms == pytest.approx(pred, rel=0.10), (rms, pred)
+    ratio, se = rmse_ratio(e, eg2)
+    assert ratio < 1.0 + 3.0 * se, (ratio, se)
+    # the second gyro is the nav grade: its own error has its grade's per-sample noise (bias bound negligible)
+    from ratetable.sensors import get_grade
+
+    assert math.sqrt(np.mean(eg2**2)) == pytest.approx(get_grade("nav-fog").noise_sigma(DT), rel=0.05)

@@ -38,7 +38,7 @@ from typing import Any, Callable, Iterable, Mapping
 from ratetable import defaults as D
 from ratetable.errors import ConfigError
 
-__all__ = ["Key", "SCHEMA", "CONTROLLER_KINDS", "LAW_KEYS", "SEGMENT_KEYS", "RunConfig", "validate", "schema_table", "SECTIONS"]
+__all__ = ["Key", "SCHEMA", "CONTROLLER_KINDS", "LAW_KEYS", "SEGMENT_KEYS", "SENSOR_TABLE_KEYS", "RunConfig", "validate", "schema_table", "SECTIONS"]
 
 _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 
@@ -172,7 +172,10 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "encoder": Key("str", S["encoder"], "", "encoder grade", _grade_name),
     },
     "fusion": {
-        "method": Key("str", U["method"], "", "fusion block of the fused estimate w_est", choices=D.FUSION_METHODS),
+        "estimator": Key("str", U["estimator"], "", "streaming estimator of w_est (registry of "
+                         "ratetable.estimators.stream)", choices=D.ESTIMATORS),
+        "method": Key("str", U["method"], "", "fusion block of the per-sample estimator", choices=D.FUSION_METHODS),
+        "gyro": Key("bool", U["gyro"], "", "fuse the FMU's gyro"),
         "encoder": Key("bool", U["encoder"], "", "fuse the encoder rate (differencing)"),
         "acc_t": Key("bool", U["acc_t"], "", "fuse the tangential accelerometer (integration from the initial rate)"),
         "acc_c": Key("bool", U["acc_c"], "", "fuse the centripetal accelerometer (where its law is valid)"),
@@ -189,6 +192,41 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "torque": Key("float", X["torque"], "N.m", "constant external torque tau_dist"),
     },
 }
+
+#: Keys of one ``[sensors.<name>]`` table (``kind`` and ``grade`` required): a sensor the FMU does not have.
+SENSOR_TABLE_KEYS: dict[str, Key] = {
+    "kind": Key("str", None, "", "sensor kind (required)", choices=D.SENSOR_KINDS),
+    "grade": Key("str", None, "", "its grade (required)", _grade_name),
+    "fuse": Key("bool", D.SENSOR_EXTRA["fuse"], "", "fuse its estimate into w_est"),
+}
+
+_SENSOR_NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
+
+
+def _sensor_tables(source: str, table: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
+    """The ``[sensors.<name>]`` tables of ``[sensors]``, validated (names, keys, kinds)."""
+    out = {}
+    for name, t in table.items():
+        if not isinstance(t, Mapping):
+            continue
+        where = f"{source}: [sensors.{name}]"
+        if not _SENSOR_NAME_RE.match(name) or name in D.SENSOR_KINDS:
+            raise ConfigError(f"{where}: a sensor name must be letters, digits and '_' (starting with a letter) "
+                              f"and not a sensor kind ({', '.join(D.SENSOR_KINDS)}), got {name!r}")
+        for k in t:
+            if k not in SENSOR_TABLE_KEYS:
+                raise _unknown(where, k, SENSOR_TABLE_KEYS)
+        vals = {}
+        for k, spec in SENSOR_TABLE_KEYS.items():
+            if k in t:
+                vals[k] = _typed(f"{where} {k}", spec, t[k])
+            elif spec.default is None:
+                raise ConfigError(f"{where}: missing required key {k!r} ({spec.doc})")
+            else:
+                vals[k] = spec.default
+        out[name] = vals
+    return out
+
 
 #: Keys of one ``[reference] segments`` entry (``rate_dps`` and ``duration`` required).
 SEGMENT_KEYS: dict[str, Key] = {
@@ -312,10 +350,15 @@ def validate(data: Mapping[str, Any], source: str = "<config>", base_dir: Path |
         extra = ("segments", "profile") if sec == "reference" else ()
         vals: dict[str, Any] = {}
         for k in table:
+            if sec == "sensors" and k not in keys and isinstance(table[k], Mapping):
+                continue  # [sensors.<name>]: an extra sensor, below
             if k not in keys and k not in extra:
-                raise _unknown(f"{source}: [{sec}]", k, list(keys) + list(extra))
+                known = list(keys) + list(extra) + (["[sensors.<name>] tables"] if sec == "sensors" else [])
+                raise _unknown(f"{source}: [{sec}]", k, known)
         for k, spec in keys.items():
             vals[k] = _typed(f"{source}: [{sec}] {k}", spec, table[k]) if k in table else spec.default
+        if sec == "sensors":
+            vals.update(_sensor_tables(source, table))
         resolved[sec] = vals
 
     ct = resolved["controller"]
@@ -411,6 +454,11 @@ def schema_table() -> list[tuple[str, str, str, str, str]]:
                 "False", "false").replace("'", '"')
             kind = spec.kind if spec.choices is None else " \\| ".join(f'"{c}"' for c in spec.choices)
             rows.append((f"{sec}.{k}", kind, spec.unit, d, spec.doc))
+        if sec == "sensors":
+            for k, spec in SENSOR_TABLE_KEYS.items():
+                d = "(required)" if spec.default is None else repr(spec.default).replace("True", "true")
+                kind = spec.kind if spec.choices is None else " \\| ".join(f'"{c}"' for c in spec.choices)
+                rows.append((f"sensors.<name>.{k}", kind, spec.unit, d, spec.doc))
         if sec == "reference":
             rows.append(("reference.segments", "list of tables", "", "", "rate segments (or `profile`)"))
             for k, spec in SEGMENT_KEYS.items():

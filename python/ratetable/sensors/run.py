@@ -361,12 +361,20 @@ class ExtraSensors:
         Samples of the run.
     r : float
         Accelerometer radius [m].
+    ideal : bool
+        No errors: unit scale factors, no bias, misalignment or noise (the
+        encoder still quantises).
     """
 
-    def __init__(self, run: SensorRun, n: int, r: float) -> None:
+    def __init__(self, run: SensorRun, n: int, r: float, ideal: bool = False) -> None:
         self.specs = run.suite.extra
         self.r = float(r)
-        self._p = [run.extra_params[s.name] for s in self.specs]
+        self._ideal = bool(ideal)
+        if any(s.kind in ("tangential", "centripetal") for s in self.specs) and not math.isfinite(self.r):
+            raise ConfigError(f"extra accelerometers need the radius r [m], got {r!r}")
+        none = {"b": 0.0, "M": 1.0, "mis": 0.0, "K": 1.0}
+        self._p = [{k: none[k] for k in run.extra_params[s.name]} if ideal else run.extra_params[s.name]
+                   for s in self.specs]
         self._truth = [("phi", "w", "a").index(KINDS[s.kind].truth) for s in self.specs]
         self._enc = {}
         self._n = []
@@ -376,7 +384,7 @@ class ExtraSensors:
                 self._enc[s.name] = (z, u)
                 self._n.append(None)
             else:
-                self._n.append(run.noise_of(s.name, n).tolist())
+                self._n.append([0.0] * n if ideal else run.noise_of(s.name, n).tolist())
 
     def readings(self, k: int, phi: float, w: float, a: float) -> list[float]:
         """Readings of sample ``k`` at true angle ``phi`` [rad], rate ``w`` [rad/s], acceleration ``a``."""
@@ -385,7 +393,7 @@ class ExtraSensors:
         for spec, p, j, nz in zip(self.specs, self._p, self._truth, self._n):
             if nz is None:
                 z, u = self._enc[spec.name]
-                e = float(spec.grade.random_law.transform(np.asarray(phi), u[k], z[k]))
+                e = 0.0 if self._ideal else float(spec.grade.random_law.transform(np.asarray(phi), u[k], z[k]))
                 out.append(float(M.encoder_reading(spec.grade, phi, e)))
             else:
                 out.append(float(_reading(spec, p, truth[j], self.r, nz[k])))

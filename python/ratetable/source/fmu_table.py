@@ -40,9 +40,8 @@ from ratetable.plant.solvers import RK4Solver
 from ratetable.sensors.run import NOISE_INPUTS
 from ratetable.source.base import Channel, FrameBlock, TableSource
 
-__all__ = ["FmuTable", "NoiseSource", "NOISE_INPUTS", "TRUTH", "COMMAND_INPUT", "DISTURBANCE_INPUT"]
-
-
+__all__ = ["FmuTable", "NoiseSource", "ExtraReadings", "NOISE_INPUTS", "TRUTH", "COMMAND_INPUT",
+           "DISTURBANCE_INPUT"]
 
 #: FMU outputs that are the true motion (frame channels of kind "truth").
 TRUTH = ("phi", "w", "a")
@@ -79,6 +78,44 @@ class NoiseSource(Protocol):
         """Noise inputs of sample ``k`` given the true angle ``phi`` [rad]."""
 
 
+class ExtraReadings:
+    """Readings of sensors the FMU does not have, from the Python sensor model on the FMU's true motion.
+
+    The suite's extra sensors (:class:`ratetable.sensors.SensorSpec`, a
+    second gyro) become reading channels ``SensorSpec.channel`` of the
+    frame, written after each read from the sample's true ``phi``, ``w``,
+    ``a`` (:class:`ratetable.sensors.ExtraSensors`: the same per-run draws
+    and equations as every other simulation; draws keyed by the sensor's
+    name and ``seed``).
+
+    Parameters
+    ----------
+    suite : ratetable.sensors.SensorSuite with ``extra`` sensors.
+    seed : seed of the run's draws.
+    ideal : no errors (``[sensors] enabled = false``): readings are the truth's exact image.
+    """
+
+    def __init__(self, suite, seed: int, ideal: bool = False) -> None:
+        from ratetable.sensors import KINDS
+
+        if not suite.extra:
+            raise ConfigError("ExtraReadings: the suite has no extra sensors")
+        self.suite, self.seed, self.ideal = suite, seed, bool(ideal)
+        self.channels = tuple(Channel(s.channel, KINDS[s.kind].unit, f"{s.name}: {KINDS[s.kind].description} "
+                                      f"({getattr(s.grade, 'name', '')}, Python sensor model on the true motion)",
+                                      "reading") for s in suite.extra)
+        self._x = None
+
+    def reset(self, n: int, dt: float, r: float) -> None:
+        """Draw the run (``n`` samples at period ``dt`` [s], accelerometer radius ``r`` [m])."""
+        from ratetable.sensors import ExtraSensors, SensorRun
+
+        if abs(dt - self.suite.T0) > 1e-12 * dt:
+            raise ConfigError(f"sensor suite T0 = {self.suite.T0!r} s differs from the loop period {dt!r} s")
+        self._x = ExtraSensors(SensorRun(self.suite, seed=self.seed), n, r, ideal=self.ideal)
+        self.readings = self._x.readings
+
+
 def _unit(u: str) -> str:
     return u if u else "1"
 
@@ -93,14 +130,18 @@ class FmuTable(TableSource):
     tau_dist : disturbance torque [N.m], constant or a function of ``t`` [s].
     parameters : FMU parameter overrides applied at every run (default: the
         plant's own overrides; the noise source's per-run draws are applied on top).
+    extra : sensors the FMU does not have (:class:`ExtraReadings`), or None:
+        reading channels after the FMU's outputs, computed from its truth
+        after each read (none: the read is the FMU's alone, at full speed).
     """
 
     kind = "fmu"
 
     def __init__(self, plant: Plant, *, noise: NoiseSource | None = None,
-                 tau_dist: float | Callable[[float], float] = 0.0, parameters: Mapping[str, float] | None = None):
+                 tau_dist: float | Callable[[float], float] = 0.0, parameters: Mapping[str, float] | None = None,
+                 extra: ExtraReadings | None = None):
         super().__init__()
-        self.plant, self.noise, self.tau_dist = plant, noise, tau_dist
+        self.plant, self.noise, self.tau_dist, self.extra = plant, noise, tau_dist, extra
         self.parameters = dict(plant.overrides if parameters is None else parameters)
         f = plant.fmu
         missing = [n for n in (COMMAND_INPUT,) if n not in plant.input_names]
@@ -121,13 +162,26 @@ class FmuTable(TableSource):
             return Channel(name, _unit(v.unit), v.description, kind)
 
         readings = [chan(n, "truth" if n in TRUTH else "reading") for n in self._outputs]
+        self._n_extra = 0
+        if extra is not None:
+            absent = [n for n in TRUTH if n not in self._outputs]
+            if absent:
+                raise FmuError(f"{f.path.name}: extra sensors need the true motion outputs {', '.join(TRUTH)}; "
+                               f"missing {', '.join(absent)}")
+            taken = [c.name for c in extra.channels if c.name in self._outputs]
+            if taken:
+                raise FmuError(f"{f.path.name}: extra sensor channel {taken[0]!r} is an FMU output")
+            readings += list(extra.channels)
+            self._n_extra = len(extra.channels)
+            self._col_truth = [1 + self._outputs.index(n) for n in TRUTH]
         inputs = [chan(n, "input") for n in self._noise_names]
         if self._has_tau:
             inputs.append(chan(DISTURBANCE_INPUT, "input"))
         self.channels = tuple(readings + inputs)
         self.command = chan(COMMAND_INPUT, "input")
         self._hold_names = (COMMAND_INPUT,) + ((DISTURBANCE_INPUT,) if self._has_tau else ())
-        self._col_noise = 1 + len(self._outputs)
+        self._col_extra = 1 + len(self._outputs)  # extra readings: columns [_col_extra, _col_noise)
+        self._col_noise = self._col_extra + self._n_extra
         self._iphi: int | None | bool = False  # False: not probed yet; None: phi is no single state
         solver = plant.solver
         self.fast = isinstance(solver, RK4Solver) and solver.backend == "c"
@@ -158,6 +212,8 @@ class FmuTable(TableSource):
                   "parameters": dict(self._run_params), "plant_parameters": p.parameters,
                   "final_state": dict(zip(p.state_names, map(float, p.x))),
                   "angle_state": p.state_names[self._iphi] if type(self._iphi) is int else None})
+        if self.extra is not None:
+            d["extra_sensors"] = [c.name for c in self.extra.channels]
         if isinstance(s, RK4Solver) and self.dt == self.dt:
             d["rk4_substeps"] = s.substeps(self.dt)
         return d
@@ -197,6 +253,20 @@ class FmuTable(TableSource):
         self._noise_sample = self.noise.sample if self._per_step else None
         if self.fast:
             self._setup_native()
+        if self.extra is not None:
+            r = self.plant.parameters.get("r")
+            self.extra.reset(n, dt, float(r) if r is not None else math.nan)
+            self._read_fmu = self._read_native if self.fast else type(self)._read.__get__(self)
+            self._read = self._read_with_extra
+
+    def _read_with_extra(self, block: FrameBlock, i: int) -> None:
+        # the FMU's read, then the extra sensors' readings from the truth of the same row
+        k = self._k
+        self._read_fmu(block, i)
+        row = block.data[i]
+        cp, cw, ca = self._col_truth
+        e0 = self._col_extra
+        row[e0:e0 + self._n_extra] = self.extra.readings(k, float(row[cp]), float(row[cw]), float(row[ca]))
 
     def _probe_state(self, output: str) -> int | None:
         """Index of the continuous state that the output ``output`` equals (two distinct probes)."""
@@ -271,7 +341,7 @@ class FmuTable(TableSource):
             d[i, j:j + 4] = self.noise.sample(k, self._phi_now())
         if self._noise_names:
             p.set_inputs(dict(zip(self._noise_names, d[i, j:j + len(self._noise_names)].tolist())))
-        d[i, 1:j] = p.fmu.get(self._outputs)
+        d[i, 1:self._col_extra] = p.fmu.get(self._outputs)
 
     def _read_native(self, block: FrameBlock, i: int) -> None:
         # the hot path: one ctypes call; noise read from and outputs written into the block's row
