@@ -16,6 +16,7 @@ import math
 
 import numpy as np
 
+from ratetable.defaults import FUSION_LSQ
 from ratetable.fusion.base import FusionBlock
 
 __all__ = ["LeastSquaresFusion"]
@@ -29,7 +30,7 @@ class LeastSquaresFusion(FusionBlock):
 
     method = "lsq"
 
-    def __init__(self, sensors, *, gate: float = 1e-9) -> None:
+    def __init__(self, sensors, *, gate: float = FUSION_LSQ["gate"]) -> None:
         super().__init__(sensors, gate=gate)
         self._mu = np.array([float(s.law.mean()) for s in self.sensors])
         self._var = np.array([float(s.law.var()) for s in self.sensors])

@@ -25,6 +25,7 @@ import math
 
 import numpy as np
 
+from ratetable.defaults import FUSION_PM as D
 from ratetable.errors import FusionError
 from ratetable.fusion._likelihood import Likelihood
 from ratetable.fusion.base import FusionBlock
@@ -32,7 +33,7 @@ from ratetable.fusion.base import FusionBlock
 __all__ = ["PosteriorMeanFusion", "MASS_DROP"]
 
 #: Likelihood below exp(-MASS_DROP) of its maximum is left out of the integrals.
-MASS_DROP = 40.0
+MASS_DROP = D["mass_drop"]
 
 
 class PosteriorMeanFusion(FusionBlock):
@@ -54,8 +55,9 @@ class PosteriorMeanFusion(FusionBlock):
 
     method = "pm"
 
-    def __init__(self, sensors, *, gate: float = 1e-9, grid_spacing: float = 1.0, fine_spacing: float = 0.25,
-                 max_grid: int = 257, max_fine: int = 1025, backend: str = "c") -> None:
+    def __init__(self, sensors, *, gate: float = D["gate"], grid_spacing: float = D["grid_spacing"],
+                 fine_spacing: float = D["fine_spacing"], max_grid: int = D["max_grid"],
+                 max_fine: int = D["max_fine"], backend: str = D["backend"]) -> None:
         super().__init__(sensors, gate=gate)
         if not (grid_spacing > 0 and fine_spacing > 0):
             raise FusionError(f"grid spacings must be > 0, got {grid_spacing!r}, {fine_spacing!r}")

@@ -42,12 +42,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ratetable.errors import ConfigError
-from ratetable.estimators import CentripetalRate, EncoderRate, GyroRate, TangentialRate
+from ratetable.defaults import VALIDATION as V
+from ratetable.estimators import ROLE_ESTIMATES, CentripetalRate, EncoderRate, GyroRate, TangentialRate
+from ratetable.fusion import METHODS
 from ratetable.fusion.bounds import crlb
-from ratetable.fusion.lsq import LeastSquaresFusion
-from ratetable.fusion.ml import MaximumLikelihoodFusion
 from ratetable.fusion.model import SensorModel
-from ratetable.fusion.posterior import PosteriorMeanFusion
 from ratetable.sensors import SensorSuite, get_grade
 from ratetable.sensors import model as SM
 from ratetable.units import DEG
@@ -56,15 +55,13 @@ __all__ = ["Condition", "ConditionResult", "simulate", "run_condition", "rmse_ra
            "DEFAULT_GYROS", "DEFAULT_T0S", "SENSORS", "METHODS"]
 
 #: True rates of the default study [deg/s].
-DEFAULT_RATES_DPS = (0.001, 0.01, 0.1, 1.0, 10.0, 100.0)
+DEFAULT_RATES_DPS = V["rates_dps"]
 #: Gyro grades of the default study.
-DEFAULT_GYROS = ("nav-fog", "tactical-fog")
+DEFAULT_GYROS = V["gyros"]
 #: Sample periods of the default study [s].
-DEFAULT_T0S = (1e-3, 1e-2)
-#: Sensor names, in column order.
-SENSORS = ("encoder", "gyro", "acc_t", "acc_c")
-#: Fusion methods compared.
-METHODS = {"lsq": LeastSquaresFusion, "ml": MaximumLikelihoodFusion, "pm": PosteriorMeanFusion}
+DEFAULT_T0S = V["T0s"]
+#: Rate estimates, in column order (the FMU's four sensors).
+SENSORS = tuple(ROLE_ESTIMATES.values())
 
 
 @dataclass(frozen=True)
@@ -90,9 +87,9 @@ class Condition:
     gyro: str
     T0: float
     w: float
-    tau: float = 0.1
-    r: float = 0.1
-    clk_bound: float = 1e-7
+    tau: float = V["tau"]
+    r: float = V["r"]
+    clk_bound: float = V["clk_bound"]
 
     def __post_init__(self) -> None:
         for name in ("T0", "tau", "r"):
