@@ -151,6 +151,7 @@ def _build_source(cfg: RunConfig, suite, fmu_path):
 def _build_estimator(cfg: RunConfig, suite, source):
     """The streaming estimator of ``[fusion]`` over the fused sensors of the suite."""
     from ratetable.estimators import ROLE_ESTIMATES, suite_estimators
+    from ratetable.sensors import ROLES
     from ratetable.estimators.stream import make_estimator
 
     fu = cfg.fusion
@@ -159,7 +160,7 @@ def _build_estimator(cfg: RunConfig, suite, source):
         raise ConfigError(f"{cfg.where('fusion')}: the table source does not state the accelerometers' "
                           f"radius 'r' that the fused estimate needs")
     ests = suite_estimators(suite, float(r), clk_bound=fu["clk_bound"])
-    fused = [ROLE_ESTIMATES[role] for role in ("encoder", "gyro", "acc_t", "acc_c") if fu[role]]
+    fused = [ROLE_ESTIMATES[role] for role in ROLES if fu[role]]
     fused += [name for name, t in _extra_tables(cfg).items() if t["fuse"]]
     if not fused:
         raise ConfigError(f"{cfg.where('fusion')}: no sensor is fused (gyro, encoder, acc_t, acc_c are false and "

@@ -4,7 +4,7 @@ Period ``k`` (``t_k`` the frame's time), in this order:
 
 1. ``source.read(block, i)``: the frame of sample ``k`` (readings, and the
    truth when the source is a simulation) into row ``i`` of the frame block;
-2. optional rate estimator: ``w_est = estimator(t_k, frame)``;
+2. optional rate estimator: ``w_est = estimator.update(frame).w`` (previous value held if not finite);
 3. ``v = controller.update(t_k, frame)``;
 4. ``source.write(v)``: the command held over the period (a simulated table
    integrates to ``t_{k+1}``; a real one sends it);
@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 import time
-from typing import Callable, Mapping
+from typing import Any, Callable
 
 import numpy as np
 
@@ -32,11 +32,10 @@ from ratetable.source.base import FrameBlock, TableSource
 
 __all__ = ["LoopRunner", "Estimator"]
 
-#: Optional rate estimator in the loop: (t, frame) -> w_est [rad/s].
-#: If it has a ``reset()`` method (e.g. :class:`ratetable.fusion.online.
-#: FusedRateEstimator`), every run calls it before sample 0, like the
-#: controller's.
-Estimator = Callable[[float, Mapping[str, float]], float]
+#: Optional rate estimator in the loop: the streaming protocol of :mod:`ratetable.estimators.stream`,
+#: ``update(frame) -> Estimate`` (its ``.w`` [rad/s] is recorded as w_est); its ``reset()``, if any,
+#: is called before sample 0 of every run, like the controller's.
+Estimator = Any
 
 
 class LoopRunner:
