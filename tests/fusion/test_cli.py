@@ -92,17 +92,17 @@ def test_fuse_bad_sensors_file_names_key(tmp_path, capsys):
 def test_fuse_bad_readings_names_line_and_column(tmp_path, capsys):
     args = ["--sensors", str(EXAMPLE), "--out", str(tmp_path / "e.csv")]
     r = tmp_path / "r.csv"
-    r.write_text("t,encoder,gyro,acc_t,acc_c\n0,1,1,1,1\n0.001,1,abc,1,1\n")
+    r.write_text("t,encoder,gyro,tangential,centripetal\n0,1,1,1,1\n0.001,1,abc,1,1\n")
     assert main(["fuse", str(r)] + args) == 2
     msg = _err(capsys)
     assert f"{r}:3" in msg and "'gyro'" in msg and "abc" in msg
-    r.write_text("t,encoder,gyro,acc_t\n0,1,1,1\n")
+    r.write_text("t,encoder,gyro,tangential\n0,1,1,1\n")
     main(["fuse", str(r)] + args)
-    assert f"{r}:1" in (msg := _err(capsys)) and "acc_c" in msg
-    r.write_text("t,encoder,gyro,acc_t,acc_c,extra\n0,1,1,1,1,1\n")
+    assert f"{r}:1" in (msg := _err(capsys)) and "centripetal" in msg
+    r.write_text("t,encoder,gyro,tangential,centripetal,extra\n0,1,1,1,1,1\n")
     main(["fuse", str(r)] + args)
     assert "extra" in _err(capsys)
-    r.write_text("t,encoder,gyro,acc_t,acc_c\n0,1,1,1\n")
+    r.write_text("t,encoder,gyro,tangential,centripetal\n0,1,1,1\n")
     main(["fuse", str(r)] + args)
     assert f"{r}:2" in _err(capsys)
 
@@ -130,7 +130,7 @@ def test_validate_fusion_table(tmp_path, capsys):
 def test_fuse_scale_column(tmp_path, capsys):
     sensors, opts = read_sensors(EXAMPLE)
     r = tmp_path / "r.csv"
-    r.write_text("t,encoder,gyro,acc_t,acc_c,acc_c.scale\n0,1.745,1.74502,1.7449,1.746,2.0\n"
+    r.write_text("t,encoder,gyro,tangential,centripetal,centripetal.scale\n0,1.745,1.74502,1.7449,1.746,2.0\n"
                  "0.001,1.7452,1.74498,1.7451,1.744,0.5\n")
     assert main(["fuse", str(r), "--sensors", str(EXAMPLE), "--method", "pm", "--out", str(tmp_path / "e.csv")]) == 0
     with open(tmp_path / "e.csv", newline="") as fh:
@@ -138,7 +138,7 @@ def test_fuse_scale_column(tmp_path, capsys):
     y = np.array([[1.745, 1.74502, 1.7449, 1.746], [1.7452, 1.74498, 1.7451, 1.744]])
     ref = PosteriorMeanFusion(sensors, gate=opts["gate"]).fuse(y, scales=np.array([[1, 1, 1, 2.0], [1, 1, 1, 0.5]]))
     np.testing.assert_array_equal(wf, ref.w)
-    r.write_text("t,encoder,gyro,acc_t,acc_c,acc_c.scale\n0,1.745,1.74502,1.7449,1.746,-1\n")
+    r.write_text("t,encoder,gyro,tangential,centripetal,centripetal.scale\n0,1.745,1.74502,1.7449,1.746,-1\n")
     assert main(["fuse", str(r), "--sensors", str(EXAMPLE), "--out", str(tmp_path / "e.csv")]) == 2
     msg = capsys.readouterr().err
-    assert f"{r}:2" in msg and "acc_c.scale" in msg
+    assert f"{r}:2" in msg and "centripetal.scale" in msg

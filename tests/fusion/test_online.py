@@ -92,7 +92,7 @@ def test_pm_in_the_loop_error_matches_its_law_and_beats_the_gyro(pm_runs):
     assert ratio < 1.0 + 3.0 * se, (ratio, se)
     # the other sensors were fused, not just the gyro passed through
     used = pm_runs[0][1].stats()["used"]
-    assert used["encoder"] > 0.9 * len(pm_runs[0][0]) and used["acc_t"] > 0.9 * len(pm_runs[0][0])
+    assert used["encoder"] > 0.9 * len(pm_runs[0][0]) and used["tangential"] > 0.9 * len(pm_runs[0][0])
 
 
 def test_replay_of_a_recorded_run_gives_the_loop_estimate(pm_runs, tmp_path):
@@ -136,15 +136,16 @@ def test_every_sensor_has_a_status_and_a_reason():
     est = FusedRateEstimator(suite(), method="lsq")
     m = {"t": 0.0, "enc_phi": 0.0, "gyro_w": 0.0, "acc_t": 0.0, "acc_c": 0.0}
     e0 = est.update(m)
-    assert e0.status == {"encoder": "unavailable", "gyro": "used", "acc_t": "unavailable", "acc_c": "unavailable"}
-    assert set(e0.notes) == {"encoder", "acc_t", "acc_c"}
+    assert e0.status == {"encoder": "unavailable", "gyro": "used", "tangential": "unavailable",
+                         "centripetal": "unavailable"}
+    assert set(e0.notes) == {"encoder", "tangential", "centripetal"}
     e1 = est.update({**m, "t": DT})
     # one period into the integration the tangential estimate is so sharp that a coarser sensor carries less
     # than 1/drop_ratio^2 of the information: dropped, with the reason
-    assert e1.status["acc_t"] == "used" and "dropped" in e1.status.values()
+    assert e1.status["tangential"] == "used" and "dropped" in e1.status.values()
     assert all("drop_ratio" in e1.notes[n] for n, v in e1.status.items() if v == "dropped")
     # at rest the centripetal law does not hold (|w| below its minimum rate): unavailable, never fused
-    assert e1.status["acc_c"] == "unavailable"
+    assert e1.status["centripetal"] == "unavailable"
     frames = [{**m, "t": k * DT} for k in range(5)]
     assert [e.w for e in est.batch(frames)] == [e.w for e in FusedRateEstimator(suite(), method="lsq").batch(frames)]
 

@@ -46,12 +46,12 @@ def _cells(res):
     f = lambda v: "-" if not math.isfinite(v) else f"{v / DEG_PER_H:.3g}"  # noqa: E731
     r = lambda k: "%.3f ± %.3f" % res.ratios[k]  # noqa: E731
     return [c.gyro, f"{c.T0 * 1e3:g}", f"{c.w / (math.pi / 180):g}",
-            f(res.rmse["encoder"]), f(res.rmse["gyro"]), f(res.rmse["acc_t"]), f(res.rmse["acc_c"]),
+            f(res.rmse["encoder"]), f(res.rmse["gyro"]), f(res.rmse["tangential"]), f(res.rmse["centripetal"]),
             f(res.rmse["lsq"]), f(res.rmse["ml"]), f(res.rmse["pm"]), f(res.crlb),
             r("ml/lsq"), r("ml/pm"), r("pm/lsq")]
 
 
-HEADER = ["gyro", "T0 [ms]", "w [deg/s]", "encoder", "gyro", "acc_t", "acc_c |w|", "LSQ", "ML", "PM", "CRLB",
+HEADER = ["gyro", "T0 [ms]", "w [deg/s]", "encoder", "gyro", "tangential", "centripetal |w|", "LSQ", "ML", "PM", "CRLB",
           "ML/LSQ", "ML/PM", "PM/LSQ"]
 
 
@@ -67,12 +67,12 @@ def _write_csv(path: Path, results) -> None:
 
     with open(path, "w", newline="") as fh:
         wr = csv.writer(fh)
-        wr.writerow(["gyro", "T0_s", "w_rad_s", "n", "rmse_encoder", "rmse_gyro", "rmse_acc_t", "rmse_acc_c",
+        wr.writerow(["gyro", "T0_s", "w_rad_s", "n", "rmse_encoder", "rmse_gyro", "rmse_tangential", "rmse_centripetal",
                      "rmse_lsq", "rmse_ml", "rmse_pm", "crlb", "ml_lsq", "ml_lsq_se", "ml_pm", "ml_pm_se",
                      "pm_lsq", "pm_lsq_se"])
         for r in results:
             c = r.condition
-            wr.writerow([c.gyro, c.T0, c.w, r.n] + [r.rmse[k] for k in ("encoder", "gyro", "acc_t", "acc_c", "lsq",
+            wr.writerow([c.gyro, c.T0, c.w, r.n] + [r.rmse[k] for k in ("encoder", "gyro", "tangential", "centripetal", "lsq",
                                                                        "ml", "pm")]
                         + [r.crlb] + [v for k in ("ml/lsq", "ml/pm", "pm/lsq") for v in r.ratios[k]])
 

@@ -42,7 +42,9 @@ ESTIMATOR_OF_KIND = {"encoder": EncoderRate, "gyro": GyroRate, "tangential": Tan
                      "centripetal": CentripetalRate}
 
 #: The FMU's sensor roles (:data:`ratetable.sensors.ROLES`) -> the name of their rate estimate.
-ROLE_ESTIMATES = {"encoder": "encoder", "gyro": "gyro", "acc_t": "acc_t", "acc_c": "acc_c"}
+#: A raw reading and a rate estimate never share a name: the accelerometers read ``acc_t``, ``acc_c`` [g],
+#: their rate estimates are ``tangential``, ``centripetal`` [rad/s].
+ROLE_ESTIMATES = {"encoder": "encoder", "gyro": "gyro", "acc_t": "tangential", "acc_c": "centripetal"}
 
 
 def sensor_estimator(kind: str, grade, T0: float, *, name: str, channel: str, r: float = 0.1,

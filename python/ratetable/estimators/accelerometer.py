@@ -110,7 +110,7 @@ class TangentialRate(SensorEstimator):
     K_hat: float = 1.0
     clk_bound: float = 0.0
     sigma_w0: float = 0.0
-    name: str = "acc_t"
+    name: str = "tangential"
     channel: str = "acc_t"
 
     kind = "rate"
@@ -241,7 +241,7 @@ class CentripetalRate(SensorEstimator):
     M_hat: float = 1.0
     K_hat: float = 1.0
     max_rel: float = 0.1
-    name: str = "acc_c"
+    name: str = "centripetal"
     channel: str = "acc_c"
 
     kind = "magnitude"

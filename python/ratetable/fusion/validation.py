@@ -117,7 +117,7 @@ class ConditionResult:
         ``"ml/lsq"``, ``"ml/pm"``, ``"pm/lsq"`` -> (ratio, standard error).
     n : int
         Samples fused.
-    acc_c_used : bool
+    centripetal_used : bool
         Whether the centripetal estimate was valid (and fused).
     """
 
@@ -126,7 +126,7 @@ class ConditionResult:
     crlb: float
     ratios: dict
     n: int
-    acc_c_used: bool
+    centripetal_used: bool
     errors: dict = field(default_factory=dict, repr=False)
 
 
@@ -193,17 +193,17 @@ def run_condition(cond: Condition, n: int, rng: np.random.Generator, methods=Non
     y = {
         "encoder": est_e.rate(sim["enc_prev"], sim["enc"]),
         "gyro": est_g.rate(sim["gyro_w"]),
-        "acc_t": est_t.c * T0 * sim["acc_t_sum"],  # w_t = w0 + c T0 sum acc_t, w0 = 0
-        "acc_c": est_c.rate(sim["acc_c"]),
+        "tangential": est_t.c * T0 * sim["acc_t_sum"],  # w_t = w0 + c T0 sum acc_t, w0 = 0
+        "centripetal": est_c.rate(sim["acc_c"]),
     }
-    truth = {"encoder": w, "gyro": w, "acc_t": w, "acc_c": abs(w)}
+    truth = {"encoder": w, "gyro": w, "tangential": w, "centripetal": abs(w)}
     use_c = abs(w) >= est_c.min_rate()
     base = {
         "gyro": SensorModel("gyro", est_g.law(w)),
-        "acc_t": SensorModel("acc_t", est_t.law(k * T0, w)),
+        "tangential": SensorModel("tangential", est_t.law(k * T0, w)),
     }
     if use_c:
-        base["acc_c"] = SensorModel("acc_c", est_c.law(w), kind="magnitude")
+        base["centripetal"] = SensorModel("centripetal", est_c.law(w), kind="magnitude")
     names = ["encoder"] + list(base)
     # the encoder's law depends on the angle: group samples by sector pair
     law_idx = suite.encoder.random_law.index
@@ -221,7 +221,7 @@ def run_condition(cond: Condition, n: int, rng: np.random.Generator, methods=Non
         info_inv += idx.size / n * crlb([s.law for s in sensors]) ** 2
     errors = {nm: y[nm] - truth[nm] for nm in SENSORS}
     if not use_c:
-        errors["acc_c"] = np.full(n, np.nan)
+        errors["centripetal"] = np.full(n, np.nan)
     errors.update({m: fused[m] - w for m in methods})
     ok = np.all(np.isfinite(np.column_stack([errors[m] for m in methods])), axis=1)
     rmse = {nm: float(np.sqrt(np.mean(e[ok] ** 2))) if np.all(np.isfinite(e[ok])) else math.nan
