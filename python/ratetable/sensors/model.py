@@ -79,7 +79,8 @@ def accelerometer_params(grade, *, b, M, K) -> dict:
 # ----------------------------------------------------------------------- equations
 def gyro_reading(p, w, n):
     """``gyro_w = M cos(mis) w + b + n`` [rad/s]."""
-    return p["M"] * np.cos(p["mis"]) * w + p["b"] + n
+    mis = p["mis"]
+    return p["M"] * (math.cos(mis) if type(mis) is float else np.cos(mis)) * w + p["b"] + n
 
 
 def tangential_reading(p, r: float, a, n):
