@@ -25,6 +25,8 @@ feed-forward is off: the linear closed loop models the feedback path only
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import control as ct
 import numpy as np
 import pytest
@@ -193,7 +195,8 @@ def test_feedback_selection_gyro_and_fused_rate(table_fmu, lin):
     with Plant(table_fmu, parameters={"M_g": m_g}) as p:
         for fb in ("w", "gyro_w", "w_est"):
             d = design_pi(lin, DT, bandwidth_hz=BW, feedback=fb)
-            est = (lambda t, m: m["w"]) if fb == "w_est" else None
+            # a streaming estimator (ratetable.estimators.stream) whose estimate is the true rate
+            est = SimpleNamespace(update=lambda m: SimpleNamespace(w=m["w"])) if fb == "w_est" else None
             runs[fb] = LoopRunner(FmuTable(p), d.controller(ramp, feedforward="model"), estimator=est).run(1.2)
     t = runs["w"].signals["t"]
     late = t >= 0.9
