@@ -5,7 +5,7 @@ Period ``k`` (``t_k`` the frame's time), in this order:
 1. ``source.read(block, i)``: the frame of sample ``k`` (readings, and the
    truth when the source is a simulation) into row ``i`` of the chunk's
    frame block (about one second of table time per chunk);
-2. optional rate estimator: ``w_est = estimator(t_k, frame)``;
+2. optional rate estimator: ``w_est = estimator.update(frame).w`` (previous value held if not finite);
 3. ``v = controller.update(t_k, frame)``;
 4. ``source.write(v)``: the command held over the period (a simulated table
    integrates to ``t_{k+1}``; a real one sends it);
@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import math
 import time
-from typing import Callable, Mapping
+from typing import Any, Callable
 
 import numpy as np
 
@@ -42,11 +42,10 @@ __all__ = ["LoopRunner", "Estimator", "FLUSH_S"]
 #: A chunk is handed to the recorder when full or after this much wall time [s], whichever comes first.
 FLUSH_S = 1.0
 
-#: Optional rate estimator in the loop: (t, frame) -> w_est [rad/s].
-#: If it has a ``reset()`` method (e.g. :class:`ratetable.fusion.online.
-#: FusedRateEstimator`), every run calls it before sample 0, like the
-#: controller's.
-Estimator = Callable[[float, Mapping[str, float]], float]
+#: Optional rate estimator in the loop: the streaming protocol of :mod:`ratetable.estimators.stream`,
+#: ``update(frame) -> Estimate`` (its ``.w`` [rad/s] is recorded as w_est); its ``reset()``, if any,
+#: is called before sample 0 of every run, like the controller's.
+Estimator = Any
 
 
 class LoopRunner:
@@ -120,6 +119,7 @@ class LoopRunner:
             columns.append(("w_est", "rad/s"))
         sink.begin(columns, {"source": src.describe(), "loop": {"rate_hz": 1.0 / dt, "planned": n}})
         self._stop = [False]
+        self._w_held = [math.nan]
         src.activate()
         k, state, error = 0, "complete", None
         wall0 = time.perf_counter()
@@ -195,6 +195,9 @@ class LoopRunner:
         stop = self._stop
         clock = time.monotonic
         t_flush = clock() + FLUSH_S
+        est_update = est.update if est is not None else None
+        isfinite = math.isfinite
+        held = self._w_held  # the last finite estimate, kept across chunks
         i = 0
         try:
             for i in range(m):
@@ -206,8 +209,12 @@ class LoopRunner:
                 row = data[i].tolist()
                 tk = row[0]
                 meas = dict(zip(names, row))
-                if est is not None:
-                    meas["w_est"] = w_est[i] = est(tk, meas)
+                if est_update is not None:
+                    # the streaming estimator protocol (ratetable.estimators.stream): a non-finite estimate holds
+                    w = est_update(meas).w
+                    if isfinite(w):
+                        held[0] = w
+                    meas["w_est"] = w_est[i] = held[0]
                 v = update(tk, meas)
                 write(v)
                 v_cmd[i] = v

@@ -89,6 +89,7 @@ class RecordedTable(TableSource):
         self._pos = 0
         self._k = 0
         self._bound = None
+        self._leftover = (0, None)
 
     def _take(self, m: int) -> np.ndarray:
         """The next ``m`` recorded frames as rows ``(m, 1 + channels)``."""
@@ -116,7 +117,15 @@ class RecordedTable(TableSource):
             if block.k0 != self._k:
                 raise ConfigError(f"frame block starts at sample {block.k0}; the next recorded frame is {self._k}")
             m = min(block.rows, (self.n_planned or block.rows) - block.k0)
-            block.data[:m] = self._take(m)
+            # frames taken for the previous block but not used (it ended early) come first
+            k_prev, rows_prev = self._leftover
+            reuse = rows_prev[block.k0 - k_prev:] if rows_prev is not None and k_prev <= block.k0 \
+                else np.empty((0, len(self._names)))
+            reuse = reuse[:m]
+            block.data[:len(reuse)] = reuse
+            if m > len(reuse):
+                block.data[len(reuse):m] = self._take(m - len(reuse))
+            self._leftover = (block.k0, block.data[:m].copy())
             self._bound = block
         if block.k0 + i != self._k:
             raise ConfigError(f"row {i} of a block starting at sample {block.k0} is not the next frame {self._k}")
