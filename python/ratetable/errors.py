@@ -16,6 +16,7 @@ __all__ = [
     "SimulationError",
     "DriverError",
     "FusionError",
+    "shown",
 ]
 
 
@@ -53,3 +54,19 @@ class DriverError(RateTableError, IOError):
 
 class FusionError(RateTableError, ValueError):
     """The fusion block was given inconsistent laws or readings."""
+
+
+def shown(value, limit: int = 60) -> str:
+    """``repr(value)`` for an error message, cut to about ``limit`` characters.
+
+    Input files can hold megabyte-long fields; a message quotes the start
+    and says how long the value was.
+    """
+    text = repr(value)
+    if len(text) <= limit:
+        return text
+    if isinstance(value, (str, bytes)):
+        return f"{text[:limit]}... ({len(value)} characters)"
+    if isinstance(value, (list, tuple)):
+        return f"{text[:limit]}... ({len(value)} items)"
+    return f"{text[:limit]}..."

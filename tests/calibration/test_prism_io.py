@@ -90,10 +90,10 @@ def test_analysis_rejects_too_few_readings_or_faces_naming_them():
 def test_unwritable_outputs_are_reported(tmp_path, capsys):
     blocker = tmp_path / "file"
     blocker.write_text("x")
-    assert main(["synth-prism", "--out", str(blocker / "d.csv"), "--faces", "10", "--repeats", "2"]) == 2
-    assert "cannot write prism data" in capsys.readouterr().err
+    assert main(["synth-prism", "--out", str(blocker / "d.csv"), "--faces", "10", "--repeats", "50"]) == 2
+    assert f"folder {blocker} does not exist" in capsys.readouterr().err
     data = tmp_path / "d.csv"
     assert main(["synth-prism", "--out", str(data), "--faces", "10", "--repeats", "60", "--seed", "1"]) == 0
     assert main(["calibrate-encoder", str(data), "--out", str(blocker / "o"), "--no-plot",
                  "--max-components", "2"]) == 2
-    assert "cannot create output directory" in capsys.readouterr().err
+    assert f"--out {blocker / 'o'}: cannot create the folder" in capsys.readouterr().err

@@ -51,7 +51,7 @@ def test_readings_follow_the_stated_per_face_law(synth):
 
 
 def test_same_seed_same_file(tmp_path):
-    args = ["synth-prism", "--faces", "10", "--repeats", "5", "--seed", "9", "--out"]
+    args = ["synth-prism", "--faces", "10", "--repeats", "50", "--seed", "9", "--out"]
     assert main(args + [str(tmp_path / "a.csv")]) == 0
     assert main(args + [str(tmp_path / "b.csv")]) == 0
     assert (tmp_path / "a.csv").read_text() == (tmp_path / "b.csv").read_text()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -117,14 +118,37 @@ def test_validate_fusion_table(tmp_path, capsys):
     assert len(rows) == 2
     # centripetal estimate unusable at 1 deg/s (linearised law invalid), used at 100 deg/s
     assert rows[0].split("|")[7].strip() == "-" and rows[1].split("|")[7].strip() != "-"
+    # the .md says its units, and its '|' inside "acc_c |w|" does not split a cell
+    md = out.read_text().splitlines()
+    assert "deg/h" in md[0]
+    table = [ln for ln in md if ln.startswith("|")]
+    cells = [len(re.split(r"(?<!\\)\|", ln)) for ln in table]
+    assert len(set(cells)) == 1, cells  # header, delimiter and rows have the same number of cells
+
+
+def test_validate_fusion_csv_pm_at_the_crlb(tmp_path):
+    """PM's RMSE against the CRLB, with a derived Monte Carlo tolerance (was 0.8 < ratio < 1.25).
+
+    The CRLB bounds an unbiased estimator's RMSE from below, and README states the CRLB lies 0-13 %
+    below PM's RMSE; at this condition (nav-fog, 1 ms, 1 deg/s) README's 10 000-run table gives
+    PM 3.80 deg/h against the CRLB 3.77 (ratio 1.008, +-0.005 from the 3-digit rounding).  A sample
+    RMSE over n runs has relative standard error sqrt(kurtosis - 1) / (2 sqrt(n)) <= 1 / sqrt(2 n) here
+    (PM's error mixes the platykurtic gyro law with normal ones, kurtosis <= 3).  So, at 3 sigma:
+    1 - 3 / sqrt(2 n) < ratio < 1.013 + 3 / sqrt(2 n); with n = 2000: (0.953, 1.060).
+    """
     csv_out = tmp_path / "v.csv"
-    main(["validate-fusion", "--samples", "500", "--rates", "1", "--gyros", "nav-fog", "--T0", "0.001",
-          "--out", str(csv_out), "--no-progress"])
+    assert main(["validate-fusion", "--samples", "2000", "--rates", "1", "--gyros", "nav-fog", "--T0", "0.001",
+                 "--out", str(csv_out), "--no-progress"]) == 0
     with open(csv_out, newline="") as fh:
         row = next(csv.DictReader(fh))
-    # PM is not beaten by LSQ beyond MC error, and its RMSE is at the CRLB's scale
+    assert set(k for k in row if k.startswith(("rmse_", "crlb"))) == {
+        f"rmse_{k}_rad_s" for k in ("encoder", "gyro", "acc_t", "acc_c", "lsq", "ml", "pm")} | {"crlb_rad_s"}
+    n = int(row["n"])
+    se = 1 / math.sqrt(2 * n)
+    # PM is not beaten by LSQ beyond MC error
     assert float(row["pm_lsq"]) <= 1.0 + 3 * float(row["pm_lsq_se"])
-    assert 0.8 < float(row["rmse_pm"]) / float(row["crlb"]) < 1.25
+    ratio = float(row["rmse_pm_rad_s"]) / float(row["crlb_rad_s"])
+    assert 1 - 3 * se < ratio < 1.013 + 3 * se, ratio
 
 
 def test_fuse_scale_column(tmp_path, capsys):
@@ -139,6 +163,6 @@ def test_fuse_scale_column(tmp_path, capsys):
     ref = PosteriorMeanFusion(sensors, gate=opts["gate"]).fuse(y, scales=np.array([[1, 1, 1, 2.0], [1, 1, 1, 0.5]]))
     np.testing.assert_array_equal(wf, ref.w)
     r.write_text("t,encoder,gyro,acc_t,acc_c,acc_c.scale\n0,1.745,1.74502,1.7449,1.746,-1\n")
-    assert main(["fuse", str(r), "--sensors", str(EXAMPLE), "--out", str(tmp_path / "e.csv")]) == 2
+    assert main(["fuse", str(r), "--sensors", str(EXAMPLE), "--out", str(tmp_path / "e.csv"), "--force"]) == 2
     msg = capsys.readouterr().err
     assert f"{r}:2" in msg and "acc_c.scale" in msg

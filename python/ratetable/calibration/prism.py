@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ratetable.errors import ConfigError
+from ratetable.errors import ConfigError, shown
 from ratetable.units import DEG, arcsec_to_rad, deg_to_rad, rad_to_arcsec, rad_to_deg
 
 __all__ = ["PrismData", "read_prism_csv", "write_prism_csv", "REQUIRED_COLUMNS"]
@@ -83,10 +83,14 @@ class PrismData:
 
 
 def read_prism_csv(path: str | Path) -> PrismData:
-    """Read a prism calibration CSV (format in the module docstring)."""
+    """Read a prism calibration CSV (format in the module docstring).
+
+    A UTF-8 byte-order mark (Excel's "CSV UTF-8") is accepted.  Errors name
+    the line and column and quote at most the start of a long value.
+    """
     path = Path(path)
     try:
-        lines = path.read_text(encoding="utf-8").splitlines()
+        lines = path.read_text(encoding="utf-8-sig").splitlines()
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read prism data ({exc.strerror})") from exc
     except UnicodeDecodeError as exc:
@@ -101,17 +105,35 @@ def read_prism_csv(path: str | Path) -> PrismData:
             break
     if body_start is None:
         raise ConfigError(f"{path}: no header line (expected columns {', '.join(REQUIRED_COLUMNS)})")
+    if "\0" in lines[body_start]:
+        raise ConfigError(f"{path}:{body_start + 1}: NUL bytes in the header line: is this a prism CSV?")
     reader = csv.reader(lines[body_start:])
-    header = [h.strip() for h in next(reader)]
+    try:
+        header = [h.strip() for h in next(reader)]
+    except csv.Error as exc:
+        raise ConfigError(f"{path}:{body_start + 1}: header is not CSV ({exc})") from None
     dup = sorted({h for h in header if header.count(h) > 1 and h in REQUIRED_COLUMNS})
     if dup:
         raise ConfigError(f"{path}:{body_start + 1}: column(s) {', '.join(dup)} appear more than once")
     missing = [c for c in REQUIRED_COLUMNS if c not in header]
     if missing:
-        raise ConfigError(f"{path}:{body_start + 1}: header {header} lacks column(s) {', '.join(missing)}")
+        raise ConfigError(f"{path}:{body_start + 1}: header {shown(header, 120)} lacks column(s) "
+                          f"{', '.join(missing)}")
     jf, je = header.index("face_deg"), header.index("error_arcsec")
     face, err = [], []
-    for lineno, row in enumerate(reader, start=body_start + 2):
+    rows = iter(reader)
+    while True:
+        before = reader.line_num
+        lineno = body_start + before + 1  # file line of the next row
+        try:
+            row = next(rows)
+        except StopIteration:
+            break
+        except csv.Error as exc:
+            raise ConfigError(f"{path}:{lineno}: not CSV ({exc})") from None
+        if reader.line_num > before + 1:  # a quoted field ran over several lines
+            raise ConfigError(f"{path}:{lineno}: a quoted field runs over lines {lineno}-"
+                              f"{body_start + reader.line_num} (unterminated quote?)")
         if not row or all(not c.strip() for c in row) or row[0].startswith("#"):
             continue
         if len(row) != len(header):
@@ -122,10 +144,10 @@ def read_prism_csv(path: str | Path) -> PrismData:
                 v = float(row[j])
             except ValueError:
                 raise ConfigError(
-                    f"{path}:{lineno}: column {j + 1} ({col}): {row[j].strip()!r} is not a number"
+                    f"{path}:{lineno}: column {j + 1} ({col}): {shown(row[j].strip())} is not a number"
                 ) from None
             if not math.isfinite(v):
-                raise ConfigError(f"{path}:{lineno}: column {j + 1} ({col}): {row[j].strip()!r} is not finite")
+                raise ConfigError(f"{path}:{lineno}: column {j + 1} ({col}): {shown(row[j].strip())} is not finite")
             vals.append(v)
         a, e = vals
         if not 0.0 <= a < 360.0:

@@ -3,7 +3,10 @@
 Reads the prism CSV (docs/calibration.md), runs
 :func:`ratetable.calibration.analyse_prism` and writes faces.csv,
 harmonics.csv, summary.json (with the FMU's ``enc_A[k]``, ``enc_B[k]`` in
-rad) and figure1.png into ``--out``.
+rad) and figure1.png into ``--out``.  A folder that already holds any of
+these is refused unless ``--force`` (then, with ``--no-plot``, the old
+figure1.png is removed so that no figure of another dataset is left beside
+the new tables).
 """
 
 from __future__ import annotations
@@ -31,7 +34,13 @@ def register(sub) -> None:
     p.add_argument("--max-components", type=int, default=3, help="largest K of the BIC choice (default 3)")
     p.add_argument("--seed", type=int, default=0, help="seed of the EM starts (default 0)")
     p.add_argument("--no-plot", action="store_true", help="skip figure1.png")
+    p.add_argument("--force", action="store_true",
+                   help="replace the outputs of an earlier run in --out (a stale figure1.png is removed "
+                        "with --no-plot)")
     p.set_defaults(func=run)
+
+
+OUTPUTS = ("faces.csv", "harmonics.csv", "summary.json", "figure1.png")
 
 
 def run(args) -> int:
@@ -40,6 +49,7 @@ def run(args) -> int:
     import time
 
     from ratetable.calibration import analyse_prism, read_prism_csv, write_outputs
+    from ratetable.cli._outputs import check_dir, check_seed, wrote
     from ratetable.errors import ConfigError
     from ratetable.units import arcsec_to_rad, rad_to_arcsec
 
@@ -49,6 +59,7 @@ def run(args) -> int:
         raise ConfigError(f"--harmonics must be >= 0, got {args.harmonics}")
     if args.max_components < 2:
         raise ConfigError(f"--max-components must be >= 2, got {args.max_components}")
+    check_seed(args.seed)
     res_rad = None
     if args.resolution is not None:
         if not (math.isfinite(args.resolution) and args.resolution >= 0):
@@ -56,11 +67,17 @@ def run(args) -> int:
         res_rad = arcsec_to_rad(args.resolution)  # 0: no alignment, overriding the file's metadata
     t0 = time.perf_counter()
     data = read_prism_csv(args.data)
+    out = check_dir(args.out, OUTPUTS, force=args.force, inputs=[args.data])
     res = analyse_prism(
         data, alpha=args.alpha, n_harmonics=args.harmonics, resolution=res_rad,
         max_components=args.max_components, seed=args.seed, progress=sys.stderr.isatty(),
     )
-    paths = write_outputs(res, data, args.out, plot=not args.no_plot)
+    paths = write_outputs(res, data, out, plot=not args.no_plot)
+    for p in paths.values():
+        wrote(p)
+    stale = out / "figure1.png"
+    if args.no_plot and stale.exists():  # only reachable with --force: never leave another dataset's figure
+        stale.unlink()
     h = res.harmonics
     nn = int(res.non_normal.sum())
     npoly = sum(1 for f in res.faces if f.poly_test is not None and f.poly_test.reject)

@@ -13,8 +13,6 @@ gains, margins and bandwidth, and writes to ``--out``:
 
 from __future__ import annotations
 
-from pathlib import Path
-
 from ratetable.config.defaults import CONTROLLER, LOOP
 from ratetable.units import deg_to_rad, dps_to_rads
 
@@ -45,30 +43,44 @@ def register(sub) -> None:
     p.add_argument("--angle", type=float, default=0.0, metavar="DEG", help="angle of the linearisation [deg]")
     p.add_argument("--loop-rate", type=float, default=LOOP["rate"], metavar="HZ", help="loop rate [Hz]")
     p.add_argument("--v-limit", type=float, default=CONTROLLER["v_limit"], metavar="V",
-                   help="command clamp written to the gains [V]")
+                   help="command clamp written to the gains [V] (> 0)")
+    p.add_argument("--force", action="store_true", help="replace the files of an earlier design in --out")
     p.set_defaults(func=run)
 
 
+OUTPUTS = ("controller.toml", "controller.json", "bode.png", "step.png")
+
+
 def run(args) -> int:
+    import math
+
+    import numpy as np
+
+    from ratetable.cli._outputs import check_dir, wrote
     from ratetable.control import design
     from ratetable.control.report import bode_png, step_png, summary, write_gains
     from ratetable.errors import ConfigError
 
-    if not args.loop_rate > 0:
+    if not (math.isfinite(args.loop_rate) and args.loop_rate > 0):
         raise ConfigError(f"--loop-rate must be > 0 Hz, got {args.loop_rate!r}")
+    if not (math.isfinite(args.v_limit) and args.v_limit > 0):  # the run config's schema requires it
+        raise ConfigError(f"--v-limit must be a finite number > 0 [V], got {args.v_limit!r}")
+    out = check_dir(args.out, OUTPUTS, force=args.force)
     kw = {"feedback": args.feedback, "angle_feedback": args.angle_feedback, "mode": args.mode}
     if args.kind in ("pi", "pid"):
         kw["pm_deg"] = args.pm
     if args.kind == "pid" and args.td_ratio is not None:
         kw["td_ratio"] = args.td_ratio
-    d = design(args.kind, rate=dps_to_rads(args.rate), phi0=deg_to_rad(args.angle), bandwidth_hz=args.bandwidth,
-               dt=1.0 / args.loop_rate, **kw)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        d = design(args.kind, rate=dps_to_rads(args.rate), phi0=deg_to_rad(args.angle),
+                   bandwidth_hz=args.bandwidth, dt=1.0 / args.loop_rate, **kw)
+    except (np.linalg.LinAlgError, ArithmeticError) as exc:
+        raise ConfigError(f"design at --rate {args.rate!r} deg/s, --bandwidth {args.bandwidth!r} Hz failed "
+                          f"numerically ({type(exc).__name__}: {exc}); is the operating point reachable?") from None
     print(summary(d))
     cfg = d.to_config(v_limit=args.v_limit)
-    files = [write_gains(cfg, out / "controller.toml"), write_gains(cfg, out / "controller.json"),
-             bode_png(d, out / "bode.png"), step_png(d, out / "step.png")]
-    for f in files:
-        print(f"wrote {f}")
+    writers = [(write_gains, cfg, "controller.toml"), (write_gains, cfg, "controller.json"),
+               (bode_png, d, "bode.png"), (step_png, d, "step.png")]
+    for write, what, name in writers:
+        print(f"wrote {wrote(write(what, out / name))}")
     return 0

@@ -27,6 +27,8 @@ def register(sub) -> None:
     p.add_argument("--kind", required=True, choices=KINDS)
     p.add_argument("--out", required=True, help="profile CSV to write")
     p.add_argument("--plot", default=None, metavar="PNG", help="also plot rate, acceleration and voltage")
+    p.add_argument("--force", action="store_true", help="overwrite an existing --out / --plot file")
+    p.add_argument("--no-progress", action="store_true", help="no elapsed-time line while IPOPT solves")
     g = p.add_argument_group("motion (deg/s)")
     g.add_argument("--from", dest="w0", type=float, default=0.0, help="start rate [deg/s] (default 0)")
     g.add_argument("--to", dest="w1", type=float, default=None, help="target rate [deg/s] (min-time, min-jerk)")
@@ -50,17 +52,59 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
+#: Model parameters that are physical magnitudes: > 0 (inertia, resistance, inductance, motor constants,
+#: limits, radius) or >= 0 (friction torques and coefficient, cogging count).  Others need only be finite.
+POSITIVE_PARAMS = ("J", "R", "L", "kt", "ke", "V_max", "I_max", "r", "w_S", "w_eps")
+NONNEGATIVE_PARAMS = ("c_v", "T_C", "T_S", "N_cog")
+
+
 def _params(items) -> dict[str, float]:
     out = {}
     for it in items:
         name, sep, val = it.partition("=")
         if not sep:
             raise ConfigError(f"--param {it!r}: expected NAME=VALUE")
+        name = name.strip()
         try:
-            out[name.strip()] = float(val)
+            v = float(val)
         except ValueError:
             raise ConfigError(f"--param {it!r}: {val!r} is not a number") from None
+        if not math.isfinite(v):
+            raise ConfigError(f"--param {it!r}: {name} must be a finite number (SI)")
+        if name in POSITIVE_PARAMS and not v > 0:
+            raise ConfigError(f"--param {it!r}: {name} must be > 0 (SI), got {v!r}")
+        if name in NONNEGATIVE_PARAMS and not v >= 0:
+            raise ConfigError(f"--param {it!r}: {name} must be >= 0 (SI), got {v!r}")
+        out[name] = v
     return out
+
+
+#: option -> (attribute, rule): "finite" any finite number, ">0" finite and positive, "limit" > 0 or inf.
+_NUMBERS = {"--from": ("w0", "finite"), "--to": ("w1", "finite"), "--time": ("time", ">0"),
+            "--rate": ("rate", "finite"), "--duration": ("duration", ">0"), "--amplitude": ("amplitude", ">0"),
+            "--frequency": ("frequency", ">0"), "--offset": ("offset", "finite"), "--ramp": ("ramp", ">0"),
+            "--margin": ("margin", ">0"), "--v-max": ("v_max", ">0"), "--i-max": ("i_max", ">0"),
+            "--a-max": ("a_max", "limit"), "--j-max": ("j_max", "limit"), "--w-max": ("w_max", "limit")}
+
+
+def check_numbers(args) -> None:
+    """Refuse NaN, infinite and out-of-range numbers before anything is solved."""
+    for opt, (attr, rule) in _NUMBERS.items():
+        v = getattr(args, attr)
+        if v is None:
+            continue
+        if rule == "limit":
+            ok, want = v > 0, "> 0 (or inf: no limit)"
+        elif rule == ">0":
+            ok, want = math.isfinite(v) and v > 0, "a finite number > 0"
+        else:
+            ok, want = math.isfinite(v), "a finite number"
+        if not ok:
+            raise ConfigError(f"{opt} must be {want}, got {v!r}")
+    if args.cycles < 1:
+        raise ConfigError(f"--cycles must be >= 1, got {args.cycles}")
+    if args.margin is not None and args.margin > 1:
+        raise ConfigError(f"--margin is a fraction of V_max and I_max: must be in (0, 1], got {args.margin!r}")
 
 
 def _need(args, *names):
@@ -149,12 +193,24 @@ def plot(res, path) -> None:
 
 
 def run(args) -> int:
+    import sys
+
+    from ratetable.cli._outputs import check_file, same_file, wrote
+    from ratetable.cli._progress import elapsed
+
+    check_numbers(args)
+    check_file(args.out, force=args.force)
+    if args.plot:
+        if same_file(args.plot, args.out):
+            raise ConfigError(f"--plot {args.plot}: is also --out; the PNG would replace the profile CSV")
+        check_file(args.plot, force=args.force, option="--plot")
     t0 = time.perf_counter()
-    res = build(args)
-    out = res.profile.to_csv(args.out)
+    with elapsed(f"profile {args.kind}: solving", enabled=not args.no_progress and sys.stderr.isatty()):
+        res = build(args)
+    out = wrote(res.profile.to_csv(args.out))
     print(summary(res, time.perf_counter() - t0))
     print(f"wrote {out}")
     if args.plot:
         plot(res, args.plot)
-        print(f"wrote {args.plot}")
+        print(f"wrote {wrote(args.plot)}")
     return 0

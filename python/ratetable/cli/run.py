@@ -12,7 +12,7 @@ def register(sub) -> None:
 
     p = sub.add_parser("run", help="closed-loop run from a TOML config",
                        description="Run the closed loop described by CONFIG.toml (sections [run], [loop], "
-                                   "[controller], [sensors], [reference], [disturbance], [plant]; unknown "
+                                   "[controller], [sensors], [fusion], [reference], [disturbance], [plant]; unknown "
                                    "keys are errors) and write a run folder like 'ratetable demo'.")
     p.add_argument("config", metavar="CONFIG.toml", help="run config")
     add_job_options(p)

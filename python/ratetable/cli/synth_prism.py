@@ -4,11 +4,13 @@ The truth is an encoder grade (default the 0.3-arcsec encoder, whose
 random error is bimodal outside 60-115 and 270-345 deg, after the paper's
 Figure 1); ``--bimodal-faces`` replaces that pattern by an explicit face
 list.  The truth goes into the CSV's ``#`` header and into
-``DATA.truth.json`` beside it.  Arguments in arcsec/deg are converted to SI
+``DATA.truth.json`` beside it; neither is overwritten without ``--force``.  Arguments in arcsec/deg are converted to SI
 here (the edge).
 """
 
 from __future__ import annotations
+
+import math
 
 from ratetable.errors import ConfigError
 
@@ -23,6 +25,8 @@ def _floats(name: str, text: str, n: int) -> tuple[float, ...]:
         vals = tuple(float(t) for t in items)
     except ValueError:
         raise ConfigError(f"{name}: {text!r} is not a comma-separated list of numbers") from None
+    if not all(math.isfinite(v) for v in vals):
+        raise ConfigError(f"{name}: {text!r} holds a value that is not a finite number")
     if len(vals) > n:
         raise ConfigError(f"{name}: at most {n} values, got {len(vals)} in {text!r}")
     return vals + (0.0,) * (n - len(vals))
@@ -52,6 +56,7 @@ def register(sub) -> None:
     p.add_argument("--resolution", type=float, default=0.0,
                    help="autocollimator reading step [arcsec] (default 0: none)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--force", action="store_true", help="overwrite an existing DATA.csv and its truth JSON")
     p.set_defaults(func=run)
 
 
@@ -60,7 +65,9 @@ def run(args) -> int:
 
     import numpy as np
 
-    from ratetable.calibration.synth import PrismTruth, parse_face_list, with_bimodal_faces, write_synth
+    from ratetable.calibration.analysis import MIN_READINGS
+    from ratetable.calibration.synth import PrismTruth, parse_face_list, truth_path, with_bimodal_faces, write_synth
+    from ratetable.cli._outputs import check_file, check_seed, wrote
     from ratetable.sensors.grades import EncoderGrade, get_grade
     from ratetable.units import arcsec_to_rad
 
@@ -69,12 +76,16 @@ def run(args) -> int:
         raise ConfigError(f"--encoder {args.encoder!r} is a {type(enc).__name__}, not an encoder grade")
     if args.faces < 10:
         raise ConfigError(f"--faces must be >= 10 (a 4-harmonic fit needs 10 faces), got {args.faces}")
-    if args.repeats < 1:
-        raise ConfigError(f"--repeats must be >= 1, got {args.repeats}")
+    if args.repeats < MIN_READINGS:
+        raise ConfigError(f"--repeats must be >= {MIN_READINGS} (the readings per face calibrate-encoder's "
+                          f"Pearson tests need), got {args.repeats}")
+    check_seed(args.seed)
     for name in ("sigma_ac", "resolution"):
         v = getattr(args, name)
         if not (np.isfinite(v) and v >= 0):
             raise ConfigError(f"--{name.replace('_', '-')} must be >= 0, got {v!r}")
+    if not math.isfinite(args.offset):
+        raise ConfigError(f"--offset must be a finite number [arcsec], got {args.offset!r}")
     if args.harmonics_a is not None:
         enc = dataclasses.replace(enc, harmonics_A=tuple(arcsec_to_rad(v) for v in _floats("--harmonics-a", args.harmonics_a, 4)))
     if args.harmonics_b is not None:
@@ -89,7 +100,11 @@ def run(args) -> int:
         resolution=arcsec_to_rad(args.resolution),
         offset=arcsec_to_rad(args.offset),
     )
-    csv_path, json_path = write_synth(truth, args.out, seed=args.seed)
+    out = check_file(args.out, force=args.force)
+    check_file(truth_path(out), force=args.force, option="--out (truth JSON)")
+    csv_path, json_path = write_synth(truth, out, seed=args.seed)
+    wrote(csv_path)
+    wrote(json_path)
     n_bi = int(truth.bimodal().sum())
     print(f"{csv_path}: {args.faces} faces x {args.repeats} readings, {n_bi} bimodal faces (seed {args.seed})")
     print(f"{json_path}: truth")

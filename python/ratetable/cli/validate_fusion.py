@@ -34,7 +34,8 @@ def register(sub) -> None:
                    help="sample periods [s] (default 0.001 0.01)")
     p.add_argument("--tau", type=float, default=0.1,
                    help="time since the tangential integration started from rest [s] (default 0.1)")
-    p.add_argument("--out", default=None, help="also write the table: .csv or .md")
+    p.add_argument("--out", default=None, help="also write the table: .csv (SI: rad/s) or .md (deg/h)")
+    p.add_argument("--force", action="store_true", help="overwrite an existing --out file")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -55,10 +56,20 @@ HEADER = ["gyro", "T0 [ms]", "w [deg/s]", "encoder", "gyro", "acc_t", "acc_c |w|
           "ML/LSQ", "ML/PM", "PM/LSQ"]
 
 
+#: What the columns of the markdown table hold (written above the table in a .md file).
+UNITS = ("RMSE and CRLB columns in deg/h; T0 in ms, w in deg/s; ratios of RMSEs (dimensionless) "
+         "with 1-sigma Monte Carlo errors; '-': the centripetal estimate is not valid at that rate.")
+
+
+def _md(cell: str) -> str:
+    """A markdown table cell: a '|' inside it must not split the cell."""
+    return cell.replace("|", "\\|")
+
+
 def format_markdown(results) -> str:
-    """The results as a markdown table (RMSE columns in deg/h)."""
-    lines = ["| " + " | ".join(HEADER) + " |", "|" + "---|" * len(HEADER)]
-    lines += ["| " + " | ".join(_cells(r)) + " |" for r in results]
+    """The results as a markdown table (RMSE columns in deg/h, see :data:`UNITS`)."""
+    lines = ["| " + " | ".join(map(_md, HEADER)) + " |", "|" + "---|" * len(HEADER)]
+    lines += ["| " + " | ".join(map(_md, _cells(r))) + " |" for r in results]
     return "\n".join(lines)
 
 
@@ -67,9 +78,9 @@ def _write_csv(path: Path, results) -> None:
 
     with open(path, "w", newline="") as fh:
         wr = csv.writer(fh)
-        wr.writerow(["gyro", "T0_s", "w_rad_s", "n", "rmse_encoder", "rmse_gyro", "rmse_acc_t", "rmse_acc_c",
-                     "rmse_lsq", "rmse_ml", "rmse_pm", "crlb", "ml_lsq", "ml_lsq_se", "ml_pm", "ml_pm_se",
-                     "pm_lsq", "pm_lsq_se"])
+        wr.writerow(["gyro", "T0_s", "w_rad_s", "n"]
+                    + [f"rmse_{k}_rad_s" for k in ("encoder", "gyro", "acc_t", "acc_c", "lsq", "ml", "pm")]
+                    + ["crlb_rad_s", "ml_lsq", "ml_lsq_se", "ml_pm", "ml_pm_se", "pm_lsq", "pm_lsq_se"])
         for r in results:
             c = r.condition
             wr.writerow([c.gyro, c.T0, c.w, r.n] + [r.rmse[k] for k in ("encoder", "gyro", "acc_t", "acc_c", "lsq",
@@ -81,6 +92,7 @@ def run(args) -> int:
     import numpy as np
     from tqdm import tqdm
 
+    from ratetable.cli._outputs import check_file, check_seed, wrote
     from ratetable.errors import ConfigError
     from ratetable.fusion.validation import Condition, run_condition
     from ratetable.sensors import get_grade
@@ -88,6 +100,12 @@ def run(args) -> int:
 
     if args.samples < 100:
         raise ConfigError(f"--samples must be >= 100, got {args.samples}")
+    check_seed(args.seed)
+    for v in args.T0:
+        if not (math.isfinite(v) and v > 0):
+            raise ConfigError(f"--T0: sample periods must be > 0 [s], got {v!r}")
+    if not (math.isfinite(args.tau) and args.tau >= 0):
+        raise ConfigError(f"--tau must be >= 0 [s], got {args.tau!r}")
     for g in args.gyros:
         get_grade(g)
     for v in args.rates:
@@ -96,6 +114,8 @@ def run(args) -> int:
     out = Path(args.out) if args.out else None
     if out is not None and out.suffix not in (".csv", ".md"):
         raise ConfigError(f"--out {out}: suffix must be .csv or .md")
+    if out is not None:
+        check_file(out, force=args.force)
     conds = [Condition(g, T0, v * DEG, tau=args.tau) for g in args.gyros for T0 in args.T0 for v in args.rates]
     rng = np.random.default_rng(args.seed)
     t0 = time.perf_counter()
@@ -119,6 +139,6 @@ def run(args) -> int:
         if out.suffix == ".csv":
             _write_csv(out, results)
         else:
-            out.write_text(table + "\n")
-        print(f"wrote {out}")
+            out.write_text(f"{UNITS}\n\n{table}\n", encoding="utf-8")
+        print(f"wrote {wrote(out)}")
     return 0

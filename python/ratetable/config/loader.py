@@ -43,7 +43,7 @@ def load_config(path: str | Path) -> RunConfig:
     """Read a run config file; relative paths inside it are relative to its folder."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = path.read_text(encoding="utf-8-sig")  # -sig: accept a UTF-8 BOM (Excel, Notepad)
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read the config: {exc.strerror or exc}") from None
     except UnicodeDecodeError as exc:

@@ -10,7 +10,7 @@ entry points and sees only rate readings, whatever produced them
 * ``fuse(readings) -> BatchEstimate``: ``N`` samples as an ``(N, n)`` array.
 
 Before an estimator runs, each sample's readings are sorted into *used*,
-*missing* (absent or non-finite), *degraded* (sensor marked degraded) and
+*missing* (absent or non-finite; the sample's flags then hold ``missing``), *degraded* (sensor marked degraded) and
 *gated* (inconsistent with the largest consistent group, see
 :mod:`ratetable.fusion.gating`); only used readings are fused.
 """
@@ -29,6 +29,7 @@ from ratetable.fusion.model import (
     DEGRADED,
     FLAG_AMBIGUOUS,
     FLAG_GATED,
+    FLAG_MISSING,
     FLAG_NO_DATA,
     FLAG_NAMES,
     GATED,
@@ -47,8 +48,8 @@ __all__ = ["FusionBlock", "DEFAULT_GATE"]
 DEFAULT_GATE = 1e-9
 #: Probability of the reported intervals.
 LEVEL = 0.95
-#: Flag bit set -> tuple of flag names (all 8 combinations, precomputed for the streaming path).
-_FLAG_TUPLES = {f: tuple(nm for bit, nm in FLAG_NAMES.items() if f & bit) for f in range(8)}
+#: Flag bit set -> tuple of flag names (all 16 combinations, precomputed for the streaming path).
+_FLAG_TUPLES = {f: tuple(nm for bit, nm in FLAG_NAMES.items() if f & bit) for f in range(16)}
 
 
 class FusionBlock:
@@ -84,7 +85,13 @@ class FusionBlock:
         self.names = tuple(names)
         self.n = len(sensors)
         self.gate = float(gate)
-        self.tables = [table_for(s.law, self.gate) for s in sensors]
+        self.tables = []
+        for s in sensors:
+            try:
+                self.tables.append(table_for(s.law, self.gate))
+            except ArithmeticError as exc:  # e.g. sigma = 1e300: sigma**2 overflows
+                raise FusionError(f"sensor {s.name!r}: law {s.law!r} is outside the floating-point range "
+                                  f"({type(exc).__name__}: {exc}); state it in rad/s") from None
         self._a = np.array([t.lo for t in self.tables])
         self._b = np.array([t.hi for t in self.tables])
         self._mag = np.array([s.kind == "magnitude" for s in sensors])
@@ -139,8 +146,11 @@ class FusionBlock:
         status = np.zeros(y.shape, np.int8)
         flags = np.zeros(m, np.int8)
         if not all_valid:
-            status[~np.isfinite(y)] = MISSING
+            miss = ~np.isfinite(y)
+            miss[:, self._degraded] = False
+            status[miss] = MISSING
             status[:, self._degraded] = DEGRADED
+            flags[miss.any(axis=1)] |= FLAG_MISSING
         gated = valid & ~used
         if gated.any():
             status[gated] = GATED
@@ -176,7 +186,16 @@ class FusionBlock:
     def _scales(self, scales, shape) -> np.ndarray:
         if scales is None:
             return np.ones(shape)
-        s = np.broadcast_to(np.asarray(scales, dtype=float), shape)
+        try:
+            s = np.asarray(scales, dtype=float)
+        except (TypeError, ValueError):
+            raise FusionError(f"scales must be numbers, shape {shape} or ({self.n},), got {scales!r:.80}") from None
+        if self.n == 1 and s.shape == (shape[0],):
+            s = s[:, None]
+        if s.shape not in (shape, (self.n,)):
+            raise FusionError(f"scales must have shape {shape} (one per reading) or ({self.n},) (one per sensor "
+                              f"{self.names}), got {s.shape}")
+        s = np.broadcast_to(s, shape)
         bad = ~(np.isfinite(s) & (s > 0))
         if np.any(bad):
             r, c = np.argwhere(bad)[0]
@@ -211,13 +230,24 @@ class FusionBlock:
                 raise FusionError(f"expected {n} readings for sensors {self.names}, got {len(y)}")
         if scales is None:
             s = [1.0] * n
-        elif isinstance(scales, Mapping):
-            s = [float(scales.get(name, 1.0)) for name in self.names]
         else:
-            s = [float(v) for v in scales]
+            if isinstance(scales, Mapping):
+                unknown = [k for k in scales if k not in self._index]
+                if unknown:
+                    raise FusionError(f"scales for unknown sensor(s) {unknown}; known: {list(self.names)}")
+                raw = [scales.get(name, 1.0) for name in self.names]
+            else:
+                raw = list(scales)
+                if len(raw) != n:
+                    raise FusionError(f"expected {n} scales for sensors {self.names}, got {len(raw)}")
+            try:
+                s = [float(v) for v in raw]
+            except (TypeError, ValueError):
+                raise FusionError(f"scales must be numbers, got {raw!r:.80}") from None
         status = [USED] * n
         yv = [0.0] * n
         valid = [False] * n
+        flags = 0
         for i in range(n):
             v = y[i]
             if self._deg_l[i]:
@@ -229,13 +259,13 @@ class FusionBlock:
                 raise FusionError(f"reading of sensor {self.names[i]!r} is not a number: {y[i]!r}") from exc
             if not math.isfinite(v):
                 status[i] = MISSING
+                flags |= FLAG_MISSING
                 continue
             if not (math.isfinite(s[i]) and s[i] > 0):
                 raise FusionError(f"scale of sensor {self.names[i]!r} must be finite and > 0, got {s[i]!r}")
             yv[i] = v
             valid[i] = True
         used, amb, lo, hi = gate_one(yv, s, valid, self._a_l, self._b_l, self._mag_l)
-        flags = 0
         for i in range(n):
             if valid[i] and not used[i]:
                 status[i] = GATED

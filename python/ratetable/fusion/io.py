@@ -44,7 +44,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ratetable.errors import ConfigError, RateTableError
+from ratetable.errors import ConfigError, RateTableError, shown
 from ratetable.fusion.model import FLAG_NAMES, KINDS, STATUS_NAMES, BatchEstimate, SensorModel
 from ratetable.stats import Normal, PolyGaussian, UniformNormal
 
@@ -72,10 +72,13 @@ def read_sensors(path: str | Path) -> tuple[list[SensorModel], dict]:
     """
     path = Path(path)
     try:
-        with open(path, "rb") as fh:
-            doc = tomllib.load(fh)
+        doc = tomllib.loads(path.read_text(encoding="utf-8-sig"))  # -sig: a UTF-8 BOM is accepted
     except FileNotFoundError:
         raise ConfigError(f"{path}: sensors file not found") from None
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read the sensors file ({exc.strerror or exc})") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path}: not UTF-8 text (byte {exc.start}): is this a sensors TOML?") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: invalid TOML: {exc}") from None
     unknown = set(doc) - {"sensors", "fusion"}
@@ -88,10 +91,10 @@ def read_sensors(path: str | Path) -> tuple[list[SensorModel], dict]:
     for name, tab in sec.items():
         where = f"{path}: sensors.{name}"
         if not isinstance(tab, dict):
-            raise ConfigError(f"{where}: must be a table, got {tab!r}")
+            raise ConfigError(f"{where}: must be a table, got {shown(tab)}")
         law_name = tab.get("law")
         if law_name not in LAWS:
-            raise ConfigError(f"{where}.law: must be one of {sorted(LAWS)}, got {law_name!r}")
+            raise ConfigError(f"{where}.law: must be one of {sorted(LAWS)}, got {shown(law_name)}")
         cls, req, opt = LAWS[law_name]
         allowed = _SENSOR_KEYS | set(req) | set(opt)
         bad = sorted(set(tab) - allowed)
@@ -107,7 +110,7 @@ def read_sensors(path: str | Path) -> tuple[list[SensorModel], dict]:
                 if law_name == "polygaussian" else (isinstance(v, (int, float)) and not isinstance(v, bool))
             if not ok:
                 want = "an array of numbers" if law_name == "polygaussian" else "a number"
-                raise ConfigError(f"{where}.{k}: must be {want} [rad/s], got {v!r}")
+                raise ConfigError(f"{where}.{k}: must be {want} [rad/s], got {shown(v)}")
             args.append(v)
         try:
             law = cls(*args)
@@ -155,46 +158,73 @@ def read_readings(path: str | Path, names) -> tuple[np.ndarray, np.ndarray, np.n
     path = Path(path)
     names = list(names)
     try:
-        fh = open(path, newline="")
+        fh = open(path, newline="", encoding="utf-8-sig")  # -sig: a UTF-8 BOM (Excel's "CSV UTF-8") is accepted
     except FileNotFoundError:
         raise ConfigError(f"{path}: readings file not found") from None
-    with fh:
-        rows = ((i, r) for i, r in enumerate(csv.reader(fh), start=1)
-                if r and not r[0].lstrip().startswith("#"))
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read the readings ({exc.strerror or exc})") from None
+    try:
+        with fh:
+            return _read_rows(path, fh, names)
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path}: not UTF-8 text (byte {exc.start}): is this a readings CSV?") from None
+
+
+def _csv_rows(path, fh):
+    """``(line, row)`` of the non-comment rows; CSV errors (NUL bytes, huge fields) name the line."""
+    reader = csv.reader(fh)
+    while True:
+        line = reader.line_num + 1
         try:
-            line0, header = next(rows)
+            r = next(reader)
         except StopIteration:
-            raise ConfigError(f"{path}: empty file (need a header with 't' and {names})") from None
-        header = [h.strip() for h in header]
-        dup = sorted({h for h in header if header.count(h) > 1})
-        if dup:
-            raise ConfigError(f"{path}:{line0}: duplicate column(s) {dup}")
-        if "t" not in header:
-            raise ConfigError(f"{path}:{line0}: no column 't' [s] in header {header}")
-        missing = [n for n in names if n not in header]
-        if missing:
-            raise ConfigError(f"{path}:{line0}: no column for sensor(s) {missing} (sensors file names {names})")
-        scale_cols = {n: f"{n}.scale" for n in names if f"{n}.scale" in header}
-        extra = [h for h in header if h not in set(names) | {"t"} | set(scale_cols.values())]
-        if extra:
-            raise ConfigError(f"{path}:{line0}: unknown column(s) {extra}; expected 't', {names} "
-                              f"and optional '<sensor>.scale'")
-        col = {h: j for j, h in enumerate(header)}
-        t, y, sc = [], [], []
-        for line, r in rows:
-            if len(r) != len(header):
-                raise ConfigError(f"{path}:{line}: {len(r)} fields, header has {len(header)}")
-            t.append(_number(path, line, "t", r[col["t"]], missing_ok=False))
-            y.append([_number(path, line, n, r[col[n]]) for n in names])
-            if scale_cols:
-                row = []
-                for n in names:
-                    v = _number(path, line, scale_cols[n], r[col[scale_cols[n]]]) if n in scale_cols else 1.0
-                    if not (v > 0):  # NaN fails too
-                        raise ConfigError(f"{path}:{line}: column {scale_cols[n]!r}: scale must be > 0, "
-                                          f"got {r[col[scale_cols[n]]]!r}")
-                    row.append(v)
-                sc.append(row)
+            return
+        except csv.Error as exc:
+            raise ConfigError(f"{path}:{line}: not CSV ({exc})") from None
+        if reader.line_num > line:
+            raise ConfigError(f"{path}:{line}: a quoted field runs over lines {line}-{reader.line_num} "
+                              f"(unterminated quote?)")
+        if r and not r[0].lstrip().startswith("#"):
+            yield line, r
+
+
+def _read_rows(path, fh, names):
+    """Parse the rows of an open readings CSV (see :func:`read_readings`)."""
+    rows = _csv_rows(path, fh)
+    try:
+        line0, header = next(rows)
+    except StopIteration:
+        raise ConfigError(f"{path}: empty file (need a header with 't' and {names})") from None
+    header = [h.strip() for h in header]
+    dup = sorted({h for h in header if header.count(h) > 1})
+    if dup:
+        raise ConfigError(f"{path}:{line0}: duplicate column(s) {shown(dup, 120)}")
+    if "t" not in header:
+        raise ConfigError(f"{path}:{line0}: no column 't' [s] in header {shown(header, 120)}")
+    missing = [n for n in names if n not in header]
+    if missing:
+        raise ConfigError(f"{path}:{line0}: no column for sensor(s) {missing} (sensors file names {names})")
+    scale_cols = {n: f"{n}.scale" for n in names if f"{n}.scale" in header}
+    extra = [h for h in header if h not in set(names) | {"t"} | set(scale_cols.values())]
+    if extra:
+        raise ConfigError(f"{path}:{line0}: unknown column(s) {shown(extra, 120)}; expected 't', {names} "
+                          f"and optional '<sensor>.scale'")
+    col = {h: j for j, h in enumerate(header)}
+    t, y, sc = [], [], []
+    for line, r in rows:
+        if len(r) != len(header):
+            raise ConfigError(f"{path}:{line}: {len(r)} fields, header has {len(header)}")
+        t.append(_number(path, line, "t", r[col["t"]], missing_ok=False))
+        y.append([_number(path, line, n, r[col[n]]) for n in names])
+        if scale_cols:
+            row = []
+            for n in names:
+                v = _number(path, line, scale_cols[n], r[col[scale_cols[n]]]) if n in scale_cols else 1.0
+                if not (v > 0):  # NaN fails too
+                    raise ConfigError(f"{path}:{line}: column {scale_cols[n]!r}: scale must be > 0, "
+                                      f"got {shown(r[col[scale_cols[n]]])}")
+                row.append(v)
+            sc.append(row)
     if not t:
         raise ConfigError(f"{path}: no data rows after the header")
     return np.array(t), np.array(y, dtype=float).reshape(len(t), len(names)), (np.array(sc) if sc else None)
@@ -209,9 +239,9 @@ def _number(path, line, key, text, missing_ok=True) -> float:
     try:
         v = float(s)
     except ValueError:
-        raise ConfigError(f"{path}:{line}: column {key!r}: not a number: {text!r}") from None
+        raise ConfigError(f"{path}:{line}: column {key!r}: not a number: {shown(text)}") from None
     if not missing_ok and not math.isfinite(v):
-        raise ConfigError(f"{path}:{line}: column {key!r}: must be finite, got {text!r}")
+        raise ConfigError(f"{path}:{line}: column {key!r}: must be finite, got {shown(text)}")
     return v
 
 

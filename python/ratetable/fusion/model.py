@@ -32,6 +32,7 @@ __all__ = [
     "FLAG_GATED",
     "FLAG_AMBIGUOUS",
     "FLAG_NO_DATA",
+    "FLAG_MISSING",
     "FLAG_NAMES",
 ]
 
@@ -43,7 +44,8 @@ STATUS_NAMES = {USED: "used", MISSING: "missing", DEGRADED: "degraded", GATED: "
 FLAG_GATED = 1  # at least one reading was inconsistent with the others and left out
 FLAG_AMBIGUOUS = 2  # two disjoint groups of readings tie, or the sign of w is undetermined
 FLAG_NO_DATA = 4  # no usable reading: estimate is NaN
-FLAG_NAMES = {FLAG_GATED: "gated", FLAG_AMBIGUOUS: "ambiguous", FLAG_NO_DATA: "no_data"}
+FLAG_MISSING = 8  # at least one (not degraded) sensor gave no finite reading: it was left out
+FLAG_NAMES = {FLAG_GATED: "gated", FLAG_AMBIGUOUS: "ambiguous", FLAG_NO_DATA: "no_data", FLAG_MISSING: "missing"}
 
 KINDS = ("rate", "magnitude")
 
@@ -99,7 +101,7 @@ class Estimate:
     loglik : float
         Summed log-likelihood of the used readings at ``w`` (NaN for LSQ).
     flags : tuple of str
-        Any of ``"gated"``, ``"ambiguous"``, ``"no_data"``.
+        Any of ``"gated"``, ``"ambiguous"``, ``"no_data"``, ``"missing"``.
     """
 
     w: float
@@ -134,7 +136,7 @@ class BatchEstimate:
     residual : numpy.ndarray, shape (N, n)
         ``y - h(w)`` [rad/s].
     flags : numpy.ndarray of int8, shape (N,)
-        Bit set of :data:`FLAG_GATED`, :data:`FLAG_AMBIGUOUS`, :data:`FLAG_NO_DATA`.
+        Bit set of :data:`FLAG_GATED`, :data:`FLAG_AMBIGUOUS`, :data:`FLAG_NO_DATA`, :data:`FLAG_MISSING`.
     names : tuple of str
         Sensor names, the columns of ``status`` and ``residual``.
     method : str

@@ -165,9 +165,11 @@ class Profile:
         """Read a profile CSV written by :meth:`to_csv` (or by hand in that format)."""
         path = Path(path)
         try:
-            text = path.read_text()
+            text = path.read_text(encoding="utf-8-sig")  # -sig: accept a UTF-8 BOM (Excel's "CSV UTF-8")
         except OSError as exc:
             raise ConfigError(f"cannot read profile {path}: {exc}") from None
+        except UnicodeDecodeError as exc:
+            raise ConfigError(f"{path}: not UTF-8 text (byte {exc.start}): is this a profile CSV?") from None
         meta: dict[str, str] = {}
         header = None
         rows: list[list[float]] = []
