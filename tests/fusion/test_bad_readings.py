@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 from ratetable.fusion import LeastSquaresFusion, MaximumLikelihoodFusion, PosteriorMeanFusion, SensorModel
-from ratetable.fusion.model import DEGRADED, FLAG_GATED, FLAG_NO_DATA, GATED, MISSING, USED
+from ratetable.errors import FusionError
+from ratetable.fusion.model import DEGRADED, FLAG_GATED, FLAG_MISSING, FLAG_NO_DATA, GATED, MISSING, USED
 from ratetable.stats import Normal, PolyGaussian, UniformNormal
 
 METHODS = (LeastSquaresFusion, MaximumLikelihoodFusion, PosteriorMeanFusion)
@@ -43,6 +44,11 @@ def test_missing_or_nonfinite_reading_left_out(cls, bad):
         b = full.fuse(y)
         assert b.status[0].tolist() == [USED, MISSING, USED] and b.status[1].tolist() == [USED] * 3
         assert b.w[0] == pytest.approx(r.w, abs=1e-9)
+        # the sample's flags say a sensor was left out, the complete sample's do not
+        assert b.flags[0] & FLAG_MISSING and not b.flags[1] & FLAG_MISSING
+        assert "missing" in b.sample(0).flags
+    assert "missing" in e.flags
+    assert "missing" not in full.update({"enc": 3.1, "gyro": 3.0, "acc": 2.7}).flags
 
 
 @pytest.mark.parametrize("cls", METHODS)
@@ -51,6 +57,7 @@ def test_degraded_sensor_left_out(cls):
     ref = cls(_sensors(("gyro", "acc")))
     e = full.update([3.1, 3.0, 2.7])
     assert e.status["enc"] == "degraded"
+    assert "missing" not in e.flags  # degraded is the configured state, not a missing reading
     assert e.w == pytest.approx(ref.update([3.0, 2.7]).w, abs=1e-12)
     b = full.fuse(np.array([[3.1, 3.0, 2.7]] * 3))
     assert np.all(b.status[:, 0] == DEGRADED)
@@ -107,3 +114,30 @@ def test_per_sample_scale_equals_scaled_law(cls):
     np.testing.assert_allclose(got.w, ref.w, rtol=0, atol=1e-6 * sd)
     one = cls(_sensors()).update(dict(zip(LAWS, y[0])), scales={"gyro": f})
     assert one.w == pytest.approx(ref.w[0], abs=1e-6 * sd)
+
+
+@pytest.mark.parametrize("cls", METHODS)
+def test_bad_scales_are_refused_with_their_names(cls):
+    """Wrong-length, unknown-name, non-numeric and wrongly shaped scales: a FusionError naming them."""
+    block = cls(_sensors())
+    y = {"enc": 3.1, "gyro": 3.0, "acc": 2.7}
+    with pytest.raises(FusionError, match="expected 3 scales .* got 2"):
+        block.update(y, scales=[1.0, 2.0])
+    with pytest.raises(FusionError, match=r"unknown sensor\(s\) \['gyr0'\]"):
+        block.update(y, scales={"gyr0": 2.0})
+    with pytest.raises(FusionError, match="scales must be numbers"):
+        block.update(y, scales={"gyro": "big"})
+    with pytest.raises(FusionError, match=r"shape \(4, 3\) .* or \(3,\) .* got \(4, 2\)"):
+        block.fuse(np.full((4, 3), 3.0), scales=np.ones((4, 2)))
+    with pytest.raises(FusionError, match=r"got \(2,\)"):
+        block.fuse(np.full((4, 3), 3.0), scales=np.ones(2))
+    # the documented shapes still work and agree
+    a = block.fuse(np.full((4, 3), 3.0), scales=np.array([1.0, 2.0, 1.0]))
+    b = block.fuse(np.full((4, 3), 3.0), scales=np.tile([1.0, 2.0, 1.0], (4, 1)))
+    np.testing.assert_array_equal(a.w, b.w)
+
+
+def test_law_outside_float_range_is_a_fusion_error():
+    """sigma = 1e300 rad/s squares to an overflow: named sensor and law, not an OverflowError."""
+    with pytest.raises(FusionError, match=r"sensor 'big': law Normal\(.*1e\+300.*floating-point range"):
+        PosteriorMeanFusion([SensorModel("big", Normal(0.0, 1e300)), SensorModel("acc", LAWS["acc"])])

@@ -66,8 +66,8 @@ def run(args) -> int:
             raise ConfigError(f"--resolution must be >= 0 arcsec, got {args.resolution!r}")
         res_rad = arcsec_to_rad(args.resolution)  # 0: no alignment, overriding the file's metadata
     t0 = time.perf_counter()
-    data = read_prism_csv(args.data)
     out = check_dir(args.out, OUTPUTS, force=args.force, inputs=[args.data])
+    data = read_prism_csv(args.data)
     res = analyse_prism(
         data, alpha=args.alpha, n_harmonics=args.harmonics, resolution=res_rad,
         max_components=args.max_components, seed=args.seed, progress=sys.stderr.isatty(),

@@ -101,6 +101,7 @@ def check_numbers(args) -> None:
             ok, want = math.isfinite(v), "a finite number"
         if not ok:
             raise ConfigError(f"{opt} must be {want}, got {v!r}")
+    _params(args.param)
     if args.cycles < 1:
         raise ConfigError(f"--cycles must be >= 1, got {args.cycles}")
     if args.margin is not None and args.margin > 1:

@@ -1,0 +1,72 @@
+"""Ctrl-C in a command: "interrupted", what was written is kept (and named), exit code 130, no traceback."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+
+import ratetable.cli.profile
+from ratetable.cli import main
+from ratetable.profiles.ocp import ShootingProblem
+
+
+def test_interrupt_keeps_and_names_what_was_written(tmp_path, monkeypatch, capsys):
+    """Ctrl-C while the plot is drawn: the profile CSV, already written, stays and is named."""
+    def ctrl_c(res, path):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(ratetable.cli.profile, "plot", ctrl_c)
+    out = tmp_path / "p.csv"
+    rc = main(["profile", "--kind", "dwell", "--rate", "0.5", "--from", "0.5", "--duration", "1",
+               "--out", str(out), "--plot", str(tmp_path / "p.png")])
+    assert rc == 130
+    err = capsys.readouterr().err
+    assert "ratetable profile: interrupted" in err and f"kept what was written: {out}" in err
+    assert out.stat().st_size > 0 and "Traceback" not in err
+
+
+def test_ctrl_c_inside_ipopt_is_an_interrupt_not_a_solver_failure(tmp_path, monkeypatch, capsys):
+    """IPOPT catches the KeyboardInterrupt and returns NonIpopt_Exception_Thrown: still reported as interrupted.
+
+    The SIGINT is sent 0.3 s after the real solve starts (a min-time solve takes seconds), so it lands
+    inside IPOPT's iterations.
+    """
+    real = ShootingProblem.solve
+    sent = []
+
+    def solve_then_ctrl_c(self, *a, **k):
+        if not sent:
+            sent.append(threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGINT)))
+            sent[0].start()
+        return real(self, *a, **k)
+
+    monkeypatch.setattr(ShootingProblem, "solve", solve_then_ctrl_c)
+    out = tmp_path / "p.csv"
+    rc = main(["profile", "--kind", "min-time", "--to", "20", "--out", str(out), "--no-progress"])
+    sent[0].join()
+    err = capsys.readouterr().err
+    assert rc == 130, err
+    assert "ratetable profile: interrupted; nothing was written" in err
+    assert "IPOPT failed" not in err and not out.exists()
+
+
+@pytest.mark.slow
+def test_real_sigint_to_a_running_command(tmp_path):
+    """A real Ctrl-C (SIGINT to the process group) during a long validate-fusion: 130, no traceback."""
+    code = "import sys; from ratetable.cli import main; sys.exit(main())"
+    p = subprocess.Popen([sys.executable, "-c", code, "validate-fusion", "--samples", "200000", "--no-progress",
+                          "--out", str(tmp_path / "v.md")],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    time.sleep(6.0)  # imports and the first conditions; the whole run takes minutes
+    assert p.poll() is None, p.communicate()
+    os.killpg(p.pid, signal.SIGINT)
+    out, err = p.communicate(timeout=60)
+    assert p.returncode == 130, err
+    assert "ratetable validate-fusion: interrupted; nothing was written" in err
+    assert "Traceback" not in err and not (tmp_path / "v.md").exists()
