@@ -96,4 +96,4 @@ def test_unwritable_outputs_are_reported(tmp_path, capsys):
     assert main(["synth-prism", "--out", str(data), "--faces", "10", "--repeats", "60", "--seed", "1"]) == 0
     assert main(["calibrate-encoder", str(data), "--out", str(blocker / "o"), "--no-plot",
                  "--max-components", "2"]) == 2
-    assert f"--out {blocker / 'o'}: cannot create the folder" in capsys.readouterr().err
+    assert f"--out {blocker / 'o'}: cannot create the folder ({blocker} is a file)" in capsys.readouterr().err

@@ -77,9 +77,15 @@ def test_noise_inputs_appear_in_the_outputs_read_right_after(table_fmu):
     assert y1["phi"] == y0["phi"] and y1["w"] == y0["w"]
 
 
-@pytest.mark.parametrize("solver,tol", [("cvode", 1e-8), ("rk4", 1e-5)])
+@pytest.mark.parametrize("solver,tol", [("cvode", 1e-8), ("rk4", 2.5e-7)])
 def test_open_loop_voltage_steps_match_scipy(table_fmu, solver, tol):
-    """Steps of 0, 5, -3, 1 V every 25 ms, 100 ms in all."""
+    """Steps of 0, 5, -3, 1 V every 25 ms, 100 ms in all.
+
+    RK4 tolerance (was 1e-5): measured 8.4e-8 at max_step 2.5e-4 s (h / (L/R) = 0.25); 3x that for
+    libm/compiler differences.  The error of an order-4 method scales as h^4, so a regression to
+    twice the step (16x) or to a lower-order scheme fails, where 1e-5 let a 100x regression pass.
+    CVODE (rtol 1e-11): measured 4.7e-10; 1e-8 is 100 x rtol, CVODE's usual global-error scale.
+    """
     levels = [0.0, 5.0, -3.0, 1.0]
     v = lambda t: levels[min(int(round(t / DT)) // 25, 3)]  # noqa: E731
     with Plant(table_fmu, solver=solver, rtol=1e-11, atol=1e-15, max_step=2.5e-4) as p:

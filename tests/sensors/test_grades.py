@@ -47,7 +47,8 @@ def test_every_grade_states_a_valid_error_law(name):
 
 
 @pytest.mark.parametrize("grade", [NAV_FOG, TACTICAL_GYRO])
-def test_gyro_law_is_uniform_normal_with_noise_at_T0(grade):
+def test_gyro_law_wiring_uniform_bias_and_arw_over_sqrt_T0(grade):
+    """Wiring only: the law is built from the grade's own fields (the physics is tested below)."""
     for T0 in (1e-3, 1e-2):
         law = grade.error_law(T0)
         assert isinstance(law, UniformNormal)
@@ -56,6 +57,32 @@ def test_gyro_law_is_uniform_normal_with_noise_at_T0(grade):
         assert law.sigma == pytest.approx(grade.arw / math.sqrt(T0))
     # a law in rad/s divided by a period scales like the reading
     assert grade.error_law(1e-3).scaled(2.0).sigma == pytest.approx(2 * grade.noise_sigma(1e-3))
+
+
+def _adev(y, T0, m):
+    """Overlapping Allan deviation of rate samples ``y`` (period ``T0``) at tau = m T0 (IEEE Std 952, Annex C)."""
+    theta = np.concatenate([[0.0], np.cumsum(y) * T0])
+    d = theta[2 * m:] - 2 * theta[m:-m] + theta[:-2 * m]
+    tau = m * T0
+    return math.sqrt(np.mean(d**2) / (2 * tau**2))
+
+
+@pytest.mark.parametrize("grade", [NAV_FOG, TACTICAL_GYRO])
+def test_gyro_noise_has_the_datasheet_angle_random_walk(grade):
+    """The sampled gyro noise has Allan deviation N / sqrt(tau): the datasheet's definition of ARW.
+
+    IEEE Std 952: angle random walk N is the coefficient of the tau^(-1/2) slope of the Allan
+    deviation.  With 200 000 samples the overlapping estimate at m <= 100 has >= ~3000 equivalent
+    degrees of freedom (white noise: edf ~ 1.5 n / m), relative s.d. <= 1 / sqrt(2 edf) = 1.3 %;
+    the tolerance is 5 %, about 4 s.d.
+    """
+    from ratetable.sensors import SensorRun, SensorSuite
+
+    T0 = 1e-3
+    y = SensorRun(SensorSuite(gyro=grade, T0=T0), seed=4).noise_batch(200_000)["n_gyro"]
+    for m in (1, 10, 100):
+        tau = m * T0
+        assert _adev(y, T0, m) == pytest.approx(grade.arw / math.sqrt(tau), rel=0.05), m
 
 
 def test_encoder_laws():

@@ -117,11 +117,49 @@ def test_encoder_noise_is_quantised_and_follows_the_angle_law():
 
 
 def test_readings_apply_the_fmu_sensor_equations():
-    run = SensorRun(seed=2)
-    n = 1000
-    phi, w, a = np.linspace(0, 1, n), np.full(n, 0.5), np.full(n, 0.1)
-    y = run.readings(phi, w, a, r=0.1)
-    nz = SensorRun(seed=2).noise_batch(n, phi=phi)
+    """All four readings against the Modelica model's own output equations (compiled by pymoca).
+
+    Rewritten: the old test checked gyro_w and acc_c only, against a hand formula without
+    cos(mis_g) that passed because the bundled grades have no misalignment.  Here every
+    scale factor, mounting coefficient, misalignment and bias is drawn non-zero (grades with
+    large bounds), the encoder has its harmonics, and the reference is the causalised
+    Modelica model: ``enc_phi``, ``gyro_w``, ``acc_t``, ``acc_c`` evaluated at the same
+    state, acceleration (the model's own ``a``), parameters and noise inputs.
+    """
+    import casadi as ca
+
+    from ratetable.compiler.build import table_model
+
+    gyro = GyroGrade("test-gyro", bias_bound=1e-3, arw=1e-6, sf_bound=0.05, mis_bound=0.3)
+    acc = AccelerometerGrade("test-acc", bias_bound=1e-3, noise_rw=1e-5, sf_bound=0.05, mount_bound=0.1)
+    suite = SensorSuite(gyro=gyro, acc_t=acc, acc_c=acc)
+    run = SensorRun(suite, seed=2)
     p = run.params
-    np.testing.assert_allclose(y["gyro_w"], p["M_g"] * w + p["b_g"] + nz["n_gyro"], rtol=1e-15)
-    np.testing.assert_allclose(y["acc_c"], p["M_c"] * 0.1 * 0.25 / 9.80665 + p["b_c"] + nz["n_ac"], rtol=1e-14)
+    # every error term is really there (a missing term shows as a relative error of >= 1e-6)
+    assert abs(math.cos(p["mis_g"]) - 1) > 1e-6 and min(abs(p[k]) for k in ("b_g", "b_t", "b_c")) > 1e-7
+    assert min(abs(p[k] - 1) for k in ("M_g", "M_t", "M_c", "K_t", "K_c")) > 1e-6
+    assert ENCODER_03.harmonics_A[0] != 0
+
+    model = table_model()
+    names = ["a", "enc_phi", "gyro_w", "acc_t", "acc_c"]
+    f = ca.Function("y", [ca.vertcat(*model.x), ca.vertcat(*model.u), ca.vertcat(*model.p)],
+                    [ca.vertcat(*[model.variables[n] for n in names])])
+    pv = dict(zip(model.p_names, model.p_default))
+    pv.update(p)
+    pvec = np.array([pv[n] for n in model.p_names])
+    rng = np.random.default_rng(0)
+    n = 200
+    phi = rng.uniform(0, 2 * math.pi, n)
+    w = rng.uniform(-3, 3, n)
+    i_m = rng.uniform(-5, 5, n)
+    nz = SensorRun(suite, seed=2).noise_batch(n, phi=phi)
+    ref = np.zeros((n, len(names)))
+    for k in range(n):
+        u = {"v_cmd": 0.0, "tau_dist": 0.0, **{q: nz[q][k] for q in NOISE_INPUTS}}
+        ref[k] = np.asarray(f([phi[k], w[k], i_m[k]], [u[q] for q in model.u_names], pvec)).ravel()
+    a = ref[:, 0]
+    assert np.std(a) > 1.0  # the acceleration varies: acc_t is really compared
+    y = run.readings(phi, w, a, r=pv["r"])
+    for j, name in enumerate(names[1:], start=1):
+        np.testing.assert_allclose(y[name], ref[:, j], rtol=1e-13, atol=1e-15 * np.max(np.abs(ref[:, j])),
+                                   err_msg=name)

@@ -71,12 +71,14 @@ def check_file(path: str | os.PathLike, *, force: bool = False, inputs: Iterable
 
 
 def check_dir(path: str | os.PathLike, names: Iterable[str], *, force: bool = False, inputs: Iterable = (),
-              option: str = "--out") -> Path:
+              option: str = "--out", create: bool = True) -> Path:
     """Check (and create) an output folder that will receive the files ``names``.
 
     A folder that already holds any of ``names`` (from an earlier run, maybe
     of another dataset) is refused unless ``force``; an input among them is
-    refused always.  A missing folder is created (with its parents).
+    refused always.  A missing folder is created (with its parents), or with
+    ``create=False`` only checked to be creatable (the command creates it once
+    its input has been read, so bad input leaves no empty folder behind).
     """
     d = Path(path)
     names = list(names)
@@ -91,6 +93,14 @@ def check_dir(path: str | os.PathLike, names: Iterable[str], *, force: bool = Fa
         if old and not force:
             raise ConfigError(f"{option} {d}: already holds {', '.join(old)} (an earlier run?); "
                               f"use --force to replace them, or choose another folder")
+    elif not create:
+        base = d.absolute()
+        while not base.exists():
+            base = base.parent
+        if not base.is_dir():
+            raise ConfigError(f"{option} {d}: cannot create the folder ({base} is a file)")
+        _probe_dir(base, option, d)
+        return d
     else:
         try:
             d.mkdir(parents=True)

@@ -66,7 +66,7 @@ def run(args) -> int:
             raise ConfigError(f"--resolution must be >= 0 arcsec, got {args.resolution!r}")
         res_rad = arcsec_to_rad(args.resolution)  # 0: no alignment, overriding the file's metadata
     t0 = time.perf_counter()
-    out = check_dir(args.out, OUTPUTS, force=args.force, inputs=[args.data])
+    out = check_dir(args.out, OUTPUTS, force=args.force, inputs=[args.data], create=False)
     data = read_prism_csv(args.data)
     res = analyse_prism(
         data, alpha=args.alpha, n_harmonics=args.harmonics, resolution=res_rad,
