@@ -9,8 +9,6 @@ import sys
 import threading
 import time
 
-import pytest
-
 import ratetable.cli.profile
 from ratetable.cli import main
 from ratetable.profiles.ocp import ShootingProblem
@@ -56,7 +54,6 @@ def test_ctrl_c_inside_ipopt_is_an_interrupt_not_a_solver_failure(tmp_path, monk
     assert "IPOPT failed" not in err and not out.exists()
 
 
-@pytest.mark.slow
 def test_real_sigint_to_a_running_command(tmp_path):
     """A real Ctrl-C (SIGINT to the process group) during a long validate-fusion: 130, no traceback."""
     code = "import sys; from ratetable.cli import main; sys.exit(main())"

@@ -36,6 +36,7 @@ def _exact_at(sensors, y, w):
     return tot
 
 
+@pytest.mark.slow  # 25-27 s per backend; runs by default (the marker is informational)
 @pytest.mark.parametrize("backend", ["c", "numpy"])
 def test_ml_is_global_maximiser_on_1e4_random_cases(backend):
     rng = np.random.default_rng(20240605)
