@@ -145,6 +145,20 @@ _EDGE = {"voltage": ("V", 1.0), "current": ("A", 1.0), "acceleration": ("deg/s2"
          "jerk": ("deg/s3", DEG), "rate": ("deg/s", DEG)}
 
 
+def same_decimals(*values: float, digits: int = 6) -> list[str]:
+    """Format ``values`` with one number of decimals, enough for ``digits`` significant figures of the
+    smallest and for their printed order to be their true order (``0.309975`` against ``0.310000``,
+    never ``0.31``: rounding must not make an optimum look below or above its bound)."""
+    finite = [abs(v) for v in values if math.isfinite(v) and v != 0]
+    dec = max(0, digits - 1 - math.floor(math.log10(min(finite)))) if finite else 0
+    for d in range(dec, dec + 12):
+        shown = [f"{v:.{d}f}" for v in values]
+        if all((float(a) < float(b)) == (x < y) and (float(a) > float(b)) == (x > y)
+               for (a, x), (b, y) in zip(zip(shown, values), zip(shown[1:], values[1:]))):
+            return shown
+    return [repr(v) for v in values]
+
+
 def summary(res, wall: float) -> str:
     """Human-readable summary: duration, peaks against limits, bounds, solver time."""
     from ratetable.profiles import LIMIT_NAMES
@@ -159,8 +173,13 @@ def summary(res, wall: float) -> str:
         lines.append(f"  peak {n:<12} {res.peaks[n] / scale:12.6g} {unit:<7} limit {lim_s}{use}")
     if res.bounds is not None:
         lo, hi = res.bounds
-        lines.append(f"  minimum time {prof.duration:.6g} s; hand lower bound {lo:.6g} s, "
-                     f"feasible S-curve {hi:.6g} s")
+        t_opt, t_lo, t_hi = same_decimals(prof.duration, lo, hi)
+        line = f"  minimum time {t_opt} s; hand lower bound {t_lo} s, feasible S-curve {t_hi} s"
+        if prof.duration < lo:
+            # the OCP enforces the limits at its nodes only (and to IPOPT's tolerance)
+            line += (f" (the optimum is {100 * (lo - prof.duration) / lo:.2g} % below the bound: "
+                     f"limits are enforced at the nodes)")
+        lines.append(line)
     lines.append(f"  IPOPT {res.iterations} iterations, {res.solve_time:.3f} s ({len(res.ocp)} solve(s)); "
                  f"wall {wall:.2f} s")
     return "\n".join(lines)

@@ -14,6 +14,7 @@ import hashlib
 import logging
 import os
 import re
+import sys
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -113,17 +114,30 @@ def table_model(library: str | os.PathLike | None = None, model: str = TOP_MODEL
 
 
 def build_fmu(out: str | os.PathLike | None = None, *, library: str | os.PathLike | None = None,
-              model: str = TOP_MODEL, force: bool = False) -> BuildResult:
-    """Build the FMU unless ``out`` already carries the current source hash."""
+              model: str = TOP_MODEL, force: bool = False, progress: bool | None = None) -> BuildResult:
+    """Build the FMU unless ``out`` already carries the current source hash.
+
+    ``progress`` (default: stderr is a terminal) shows the two stages of a
+    build (pymoca flattening and causalisation; CasADi export and gcc) on
+    stderr; nothing is shown when the FMU is up to date.
+    """
     out = Path(out) if out is not None else default_fmu_path()
     lib = Path(library) if library is not None else library_path()
     digest = source_hash(lib, model)
     if not force and out.exists() and fmu_hash(out) == digest:
         log.info("%s is up to date (%s)", out, digest[:12])
         return BuildResult(out, False, digest)
-    causal = _table_model_cached(str(lib), model, digest)
-    export_fmu(causal, out, identifier=model.split(".")[-1],
-               description=f"{model} built by ratetable from Modelica; {_HASH_TAG}{digest}")
+    from tqdm import tqdm
+
+    show = sys.stderr.isatty() if progress is None else progress
+    with tqdm(total=2, bar_format="{desc}[{elapsed}]", disable=not show, leave=False, file=sys.stderr) as bar:
+        bar.set_description(f"building {out.name}: 1/2 flatten + causalise (pymoca)")
+        causal = _table_model_cached(str(lib), model, digest)
+        bar.update(1)
+        bar.set_description(f"building {out.name}: 2/2 export + compile (CasADi, gcc)")
+        export_fmu(causal, out, identifier=model.split(".")[-1],
+                   description=f"{model} built by ratetable from Modelica; {_HASH_TAG}{digest}")
+        bar.update(1)
     log.info("built %s (%s)", out, digest[:12])
     return BuildResult(out, True, digest)
 
