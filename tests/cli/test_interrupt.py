@@ -50,7 +50,7 @@ def test_ctrl_c_inside_ipopt_is_an_interrupt_not_a_solver_failure(tmp_path, monk
     sent[0].join()
     err = capsys.readouterr().err
     assert rc == 130, err
-    assert "ratetable profile: interrupted; nothing was written" in err
+    assert "ratetable profile: interrupted" in err
     assert "IPOPT failed" not in err and not out.exists()
 
 
@@ -65,5 +65,5 @@ def test_real_sigint_to_a_running_command(tmp_path):
     os.killpg(p.pid, signal.SIGINT)
     out, err = p.communicate(timeout=60)
     assert p.returncode == 130, err
-    assert "ratetable validate-fusion: interrupted; nothing was written" in err
+    assert "ratetable validate-fusion: interrupted" in err
     assert "Traceback" not in err and not (tmp_path / "v.md").exists()

@@ -91,7 +91,7 @@ def _interrupted(command: str) -> int:
     from ratetable.cli._outputs import written
 
     kept = [str(p) for p in written() if p.exists()]
-    what = f"kept what was written: {', '.join(kept)}" if kept else "nothing was written"
+    what = f"kept what was written: {', '.join(kept)}" if kept else "files already written are kept"
     print(f"\nratetable {command}: interrupted; {what}", file=sys.stderr)
     return 130
 

@@ -23,7 +23,8 @@ sensor of the TOML (its rate estimate [rad/s]); columns in any order;
 extra columns are errors unless named ``<sensor>.scale`` (a positive factor
 stretching that sensor's law for that row, e.g. the centripetal law's
 ``1/|w|`` growth).  An empty cell, ``nan`` or ``NA`` is a missing reading.
-Lines starting with ``#`` are comments.
+Lines starting with ``#`` are comments.  Both files may start with a UTF-8
+byte-order mark.
 
 Estimates CSV
 -------------
@@ -31,7 +32,7 @@ Columns ``t, w, lo, hi, loglik, flags`` then ``status.<sensor>`` and
 ``residual.<sensor>`` per sensor: rates in rad/s, ``lo``/``hi`` the 95 %
 interval (likelihood interval for ML, posterior interval for PM,
 +-1.96 sigma for LSQ), ``flags`` the sample's flags joined by ``|``
-(``gated``, ``ambiguous``, ``no_data``), status one of ``used``,
+(``gated``, ``ambiguous``, ``no_data``, ``missing``), status one of ``used``,
 ``missing``, ``degraded``, ``gated``.
 """
 
