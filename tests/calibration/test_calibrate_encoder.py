@@ -79,16 +79,23 @@ def test_bimodal_faces_are_recovered(run):
 
 
 def test_bic_agrees_with_the_truth_at_most_faces(run):
-    # no derived bound: BIC is independent evidence (measured 72/72 with this seed);
-    # 0.85 leaves room for the ~2-4 % of faces where it disagrees in other seeds
+    """BIC's choice of K against the truth, at most 6 of 72 faces wrong (was: agreement >= 0.85, no bound).
+
+    Measured per-face error rate of the BIC choice (select_components, K <= 3, n = 200, this law):
+    1 of 400 simulated bimodal faces and 0 of 150 normal faces chose wrongly; the one-sided 95 %
+    upper bounds are 1.2 % and 2.0 %.  With p = 0.02 per face, P[Binom(72, 0.02) >= 7] = 6e-4.
+    (This seed: 72/72.)
+    """
     truth = np.array([f["bimodal"] for f in run["truth"]["per_face"]])
     multi = np.array([int(r["bic_components"]) > 1 for r in run["rows"]])
-    assert np.mean(multi == truth) >= 0.85
+    assert int(np.sum(multi != truth)) <= 6
 
 
 def test_mixture_parameters_at_bimodal_faces(run):
-    # at a detected bimodal face the 2-component fit sees components near
-    # -0.12" and +0.12" about the systematic error (200 readings: loose 0.06")
+    # at a detected bimodal face the 2-component fit sees components near -0.12" and +0.12"
+    # about the systematic error.  Not loose: simulated fits of this law at n = 200 (400 faces)
+    # give a component-mean s.d. of 0.013" (sigma / sqrt(n w) = 0.0073", inflated by the
+    # overlap) and a largest error of 0.083"; 0.06" is 4.6 s.d., kept, not tightened.
     for f, r in zip(run["truth"]["per_face"], run["rows"]):
         if f["bimodal"] and r["bic_components"] == "2":
             m1, m2 = float(r["poly_m1_arcsec"]), float(r["poly_m2_arcsec"])

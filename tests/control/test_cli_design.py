@@ -13,7 +13,9 @@ from ratetable.control.report import read_gains
 from ratetable.units import dps_to_rads
 
 
-def test_design_writes_gains_plots_and_a_loadable_config(tmp_path, capsys):
+def test_design_cli_wiring_gains_plots_and_a_loadable_config(tmp_path, capsys):
+    """Wiring: the written gains equal the library design's; the claimed figures (60 deg phase margin,
+    20 Hz bandwidth) are the specification, checked against python-control in tests/control/test_design.py."""
     out = tmp_path / "pi"
     assert main(["design", "--kind", "pi", "--rate", "10", "--bandwidth", "20", "--out", str(out)]) == 0
     text = capsys.readouterr().out

@@ -54,7 +54,9 @@ def test_fuse_round_trip(tmp_path, method, capsys):
     assert float(rows[0]["lo"]) <= wf[0] <= float(rows[0]["hi"])
 
 
-def test_fuse_writes_what_the_block_computes(tmp_path):
+def test_fuse_cli_wiring_writes_what_the_block_computes(tmp_path):
+    """Wiring only: the CLI's CSV equals the library block on the same readings (the estimates' accuracy
+    is tested in test_fuse_round_trip and tests/fusion/test_estimators_compare.py)."""
     sensors, opts = read_sensors(EXAMPLE)
     rng = np.random.default_rng(4)
     w = np.linspace(1.7, 1.8, 50)
@@ -151,7 +153,9 @@ def test_validate_fusion_csv_pm_at_the_crlb(tmp_path):
     assert 1 - 3 * se < ratio < 1.013 + 3 * se, ratio
 
 
-def test_fuse_scale_column(tmp_path, capsys):
+def test_fuse_scale_column_wiring_and_bad_scale(tmp_path, capsys):
+    """Wiring: '<sensor>.scale' columns reach the block as its scales (same result as the library call);
+    the scale's own meaning is tested in tests/fusion/test_bad_readings.py (scaled law)."""
     sensors, opts = read_sensors(EXAMPLE)
     r = tmp_path / "r.csv"
     r.write_text("t,encoder,gyro,acc_t,acc_c,acc_c.scale\n0,1.745,1.74502,1.7449,1.746,2.0\n"
