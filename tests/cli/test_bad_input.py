@@ -38,8 +38,8 @@ def test_bom_accepted_by_every_reader(tmp_path):
     assert load_config(b).to_dict() == load_config(a).to_dict() == load_demo().to_dict()
     a, b = _twins(tmp_path, "s.toml", EXAMPLE.read_text())
     (sa, _), (sb, _) = read_sensors(a), read_sensors(b)
-    assert [s.name for s in sa] == [s.name for s in sb] == ["encoder", "gyro", "acc_t", "acc_c"]
-    a, b = _twins(tmp_path, "r.csv", "t,encoder,gyro,acc_t,acc_c\n0,1,1,1,1\n")
+    assert [s.name for s in sa] == [s.name for s in sb] == ["encoder", "gyro", "tangential", "centripetal"]
+    a, b = _twins(tmp_path, "r.csv", "t,encoder,gyro,tangential,centripetal\n0,1,1,1,1\n")
     names = [s.name for s in sa]
     for x, y in zip(read_readings(a, names)[:2], read_readings(b, names)[:2]):
         np.testing.assert_array_equal(x, y)
@@ -139,11 +139,11 @@ def test_fuse_sigma_beyond_float_range(tmp_path, capsys):
 
 def test_fuse_hostile_readings(tmp_path, capsys):
     r = tmp_path / "r.csv"
-    r.write_bytes(b"t,encoder,gyro,acc_t,acc_c\n0,1,1,1,1\n0,1,\0,1,1\n")
+    r.write_bytes(b"t,encoder,gyro,tangential,centripetal\n0,1,1,1,1\n0,1,\0,1,1\n")
     args = ["--sensors", str(EXAMPLE), "--out", str(tmp_path / "e.csv")]
     assert main(["fuse", str(r)] + args) == 2
     assert f"{r}:3" in _err(capsys)
-    r.write_text("t,encoder,gyro,acc_t,acc_c\n0,1," + "7" * 200_000 + ",1,1\n")
+    r.write_text("t,encoder,gyro,tangential,centripetal\n0,1," + "7" * 200_000 + ",1,1\n")
     assert main(["fuse", str(r)] + args) == 2
     assert f"{r}:2" in (e := _err(capsys)) and len(e) < 400
 
