@@ -22,10 +22,11 @@ command clamping and back-calculation anti-windup
   (position; the reference angle slips while clamped, as in the PI).
 
 **Reference.**  A plain callable ``w_ref(t)`` [rad/s]; a
-:class:`ratetable.loop.ProfileReference` (adds ``v_ff(t)``); or a
-:class:`ratetable.profiles.Profile` (adds ``phi_ref, a_ref, v_ff``).  In the
-position modes ``phi_ref`` is the profile's angle, or the running sum
-``phi_ref += dt w_ref`` (the model the design analysed); either way it is
+:class:`ratetable.loop.ProfileReference` (what ``ratetable run`` builds from a
+profile CSV) or a :class:`ratetable.profiles.Profile`: both add ``phi_ref,
+a_ref, v_ff``, interpolated alike, so a law flies the same trajectory on
+either.  In the position modes ``phi_ref`` is the profile's angle, or the running sum
+``phi_ref += dt w_ref`` for a plain ``w_ref(t)`` (the model the design analysed); either way it is
 synchronised to the measured angle at the first update.
 
 **Feed-forward** (``feedforward=``): ``"model"`` — the model's friction,
@@ -64,25 +65,30 @@ FEEDFORWARD_MODES = ("model", "profile", "none")
 
 
 class _Reference:
-    """Uniform view of a reference: ``sample(t) -> (phi_ref | None, w_ref, a_ref | None, v_ff | None)``."""
+    """Uniform view of a reference: ``sample(t) -> (phi_ref | None, w_ref, a_ref | None, v_ff | None)``.
+
+    A profile, whether a :class:`ratetable.profiles.Profile` (``__call__`` ->
+    ``ProfileSample``) or the run's :class:`ratetable.loop.ProfileReference`
+    (``sample``), gives its own angle, acceleration and ``v_ff``, so both fly
+    the same law; a plain ``w_ref(t)`` has none of them.
+    """
 
     def __init__(self, reference):
         if not callable(reference):
             raise ConfigError(f"reference must be callable (w_ref(t), ProfileReference or Profile), got {reference!r}")
         self.ref = reference
-        if all(hasattr(reference, a) for a in ("phi_ref", "a_ref", "v_ff", "w_ref")) and hasattr(reference, "w"):
-            self.kind = "profile"      # ratetable.profiles.Profile: __call__ -> ProfileSample
-        elif hasattr(reference, "feedforward"):
-            self.kind = "ff"           # ratetable.loop.ProfileReference
+        if callable(getattr(reference, "sample", None)):
+            self.kind = "profile"
+            self._sample = reference.sample      # ratetable.loop.ProfileReference
+        elif all(hasattr(reference, a) for a in ("phi_ref", "a_ref", "v_ff", "w_ref")) and hasattr(reference, "w"):
+            self.kind = "profile"
+            self._sample = reference             # ratetable.profiles.Profile: __call__ -> ProfileSample
         else:
             self.kind = "rate"
 
     def sample(self, t: float):
         if self.kind == "profile":
-            s = self.ref(t)
-            return s.phi_ref, s.w_ref, s.a_ref, s.v_ff
-        if self.kind == "ff":
-            return None, float(self.ref(t)), None, float(self.ref.feedforward(t))
+            return tuple(self._sample(t))
         return None, float(self.ref(t)), None, None
 
     def w(self, t: float) -> float:

@@ -97,30 +97,47 @@ class SegmentSchedule:
 
 
 class ProfileReference:
-    """Rate reference and feed-forward from a profile, evaluated per loop step in plain floats.
+    """Reference angle, rate, acceleration and feed-forward of a profile, per loop step in plain floats.
 
-    The same interpolation as :class:`ratetable.profiles.Profile` (the CSV
-    format's definition): ``w_ref`` by cubic Hermite with its derivative
-    ``a_ref`` between nodes, ``v_ff`` linearly; before the first node the
-    first values hold, after the last the rate and ``v_ff`` hold.  Without
-    ``a_ref`` the rate is interpolated linearly.
+    The interpolation of :class:`ratetable.profiles.Profile` (the CSV format's
+    definition), value for value: ``phi_ref`` by cubic Hermite with slopes
+    ``w_ref``, ``w_ref`` by cubic Hermite with slopes ``a_ref``, ``a_ref`` and
+    ``v_ff`` linearly; before the first node the first values hold (the angle
+    advancing at the first rate), after the last the rate and ``v_ff`` hold,
+    ``a_ref`` is 0 and the angle advances at the last rate.  Without ``a_ref``
+    the rate is linear between nodes (``a_ref`` its slope); without ``phi_ref``
+    the node angles are the exact integral of that rate interpolant from 0.
+
+    :meth:`sample` gives all four (what :mod:`ratetable.control.controllers`
+    reads); ``__call__`` is ``w_ref(t)`` and :meth:`feedforward` ``v_ff(t)``.
 
     Parameters
     ----------
-    t, w_ref, v_ff, a_ref : arrays of equal length [s], [rad/s], [V], [rad/s^2]; ``t`` increasing.
+    t, w_ref, v_ff, a_ref, phi_ref : arrays of equal length [s], [rad/s], [V], [rad/s^2], [rad];
+        ``t`` increasing.
     """
 
-    def __init__(self, t, w_ref, v_ff=None, *, a_ref=None, source: str = ""):
+    def __init__(self, t, w_ref, v_ff=None, *, a_ref=None, phi_ref=None, source: str = ""):
         self.t = np.asarray(t, dtype=float)
         self.w_ref = np.asarray(w_ref, dtype=float)
         self.v_ff = np.zeros_like(self.t) if v_ff is None else np.asarray(v_ff, dtype=float)
         self.a_ref = None if a_ref is None else np.asarray(a_ref, dtype=float)
-        if not (self.t.shape == self.w_ref.shape == self.v_ff.shape) or (
-                self.a_ref is not None and self.a_ref.shape != self.t.shape):
-            raise ConfigError(f"{source or 'profile'}: t, w_ref, v_ff (and a_ref) must have the same length")
+        phi = None if phi_ref is None else np.asarray(phi_ref, dtype=float)
+        if not (self.t.shape == self.w_ref.shape == self.v_ff.shape) or any(
+                x is not None and x.shape != self.t.shape for x in (self.a_ref, phi)):
+            raise ConfigError(f"{source or 'profile'}: t, w_ref, v_ff (and a_ref, phi_ref) must have the same length")
+        if phi is None:
+            h = np.diff(self.t)
+            # int_{t_j}^{t_j+1} w dt = h (w_j + w_j+1) / 2 [+ h^2 (a_j - a_j+1) / 12 for the Hermite rate]
+            step = 0.5 * h * (self.w_ref[:-1] + self.w_ref[1:])
+            if self.a_ref is not None:
+                step += h * h * (self.a_ref[:-1] - self.a_ref[1:]) / 12.0
+            phi = np.concatenate([[0.0], np.cumsum(step)])
+        self.phi_ref = phi
         self.source = source
         self.duration = float(self.t[-1])
         self._tl, self._wl, self._vl = self.t.tolist(), self.w_ref.tolist(), self.v_ff.tolist()
+        self._pl = self.phi_ref.tolist()
         self._al = None if self.a_ref is None else self.a_ref.tolist()
         from ratetable.profiles.profile import hermite  # the format's own interpolation (not at import: casadi)
 
@@ -134,30 +151,38 @@ class ProfileReference:
         prof = Profile.from_csv(path)
         if prof.t[0] != 0.0:
             raise ConfigError(f"{path}: a run's profile must start at t = 0, starts at {float(prof.t[0])!r}")
-        return cls(prof.t, prof.w_ref, prof.v_ff, a_ref=prof.a_ref, source=str(path))
+        return cls(prof.t, prof.w_ref, prof.v_ff, a_ref=prof.a_ref, phi_ref=prof.phi_ref, source=str(path))
 
     def _segment(self, t: float) -> int:
         """Index j of the interval [t_j, t_j+1] holding t; -1 before the start, n-1 after the end."""
         return bisect.bisect_right(self._tl, t) - 1
 
-    def __call__(self, t: float) -> float:
+    def sample(self, t: float) -> tuple[float, float, float, float]:
+        """``(phi_ref, w_ref, a_ref, v_ff)`` at ``t`` [s] (rad, rad/s, rad/s^2, V)."""
         j = self._segment(t)
+        tl, wl, pl, vl, al = self._tl, self._wl, self._pl, self._vl, self._al
         if j < 0:
-            return self._wl[0]
-        if j >= len(self._tl) - 1:
-            return self._wl[-1]
-        t0, t1 = self._tl[j], self._tl[j + 1]
-        w0, w1 = self._wl[j], self._wl[j + 1]
-        if self._al is None:
-            return w0 + (w1 - w0) * (t - t0) / (t1 - t0)
-        return self._hermite(t, t0, t1, w0, w1, self._al[j], self._al[j + 1])
+            return pl[0] + wl[0] * (t - tl[0]), wl[0], (al[0] if al is not None else 0.0), vl[0]
+        n = len(tl)
+        if j >= n - 1:
+            if t > tl[-1]:
+                return pl[-1] + wl[-1] * (t - tl[-1]), wl[-1], 0.0, vl[-1]
+            j = n - 2  # t at the last node: the end of the last interval (as Profile)
+        t0, t1 = tl[j], tl[j + 1]
+        s = (t - t0) / (t1 - t0)
+        phi = self._hermite(t, t0, t1, pl[j], pl[j + 1], wl[j], wl[j + 1])
+        if al is None:
+            a = (wl[j + 1] - wl[j]) / (t1 - t0)
+            w = (1 - s) * wl[j] + s * wl[j + 1]
+        else:
+            a = (1 - s) * al[j] + s * al[j + 1]
+            w = self._hermite(t, t0, t1, wl[j], wl[j + 1], al[j], al[j + 1])
+        return phi, w, a, (1 - s) * vl[j] + s * vl[j + 1]
+
+    def __call__(self, t: float) -> float:
+        """Reference rate w_ref(t) [rad/s]."""
+        return self.sample(t)[1]
 
     def feedforward(self, t: float) -> float:
         """Feedforward voltage v_ff(t) [V]."""
-        j = self._segment(t)
-        if j < 0:
-            return self._vl[0]
-        if j >= len(self._tl) - 1:
-            return self._vl[-1]
-        t0, t1 = self._tl[j], self._tl[j + 1]
-        return self._vl[j] + (self._vl[j + 1] - self._vl[j]) * (t - t0) / (t1 - t0)
+        return self.sample(t)[3]
