@@ -36,43 +36,80 @@ def _exact_at(sensors, y, w):
     return tot
 
 
-@pytest.mark.parametrize("backend", ["c", "numpy"])
-def test_ml_is_global_maximiser_on_1e4_random_cases(backend):
-    rng = np.random.default_rng(20240605)
-    n_cases = n_pos = n_tied = 0
-    for _ in range(N_CONFIGS):
-        sensors, _, y = random_problem(rng, N_SAMPLES)
-        block = MaximumLikelihoodFusion(sensors, interval=False, backend=backend)
-        est = block.fuse(y)
-        ok = np.all(est.status == 0, axis=1)  # consistent samples (gating is tested elsewhere)
-        y, w = y[ok], est.w[ok]
-        ones = np.ones_like(y, bool)
-        _, _, lo, hi = gate_batch(y, np.ones_like(y), ones, block._a, block._b, block._mag)
-        grid, lb = _brute(sensors, y, lo, hi)
-        best = lb.max(axis=1)
-        w_brute = grid[np.arange(y.shape[0]), lb.argmax(axis=1)]
-        # the block's screening resolution for these samples
-        h_block = (hi - lo) / (block._grid_size(np.ones_like(y), ones, lo, hi) - 1)
-        # 1) value: ML is not below the best brute-force point (table error < 1e-5 nats),
-        #    except for a near-tie of two modes inside one screening cell
-        gap = best - _exact_at(sensors, y, w)
-        tied = gap > 1e-5
-        assert np.all(gap[tied] <= 1e-3), f"ML below the brute-force maximum by {gap.max():.3g} nats"
-        assert np.all(np.abs(w - w_brute)[tied] <= h_block[tied]), "ML in another cell than the global maximum"
-        # 2) position: where the near-maximal set {l >= max - 1e-6} is one run of grid
-        #    points, ML is its midpoint within the brute grid's resolution
-        hb = (hi - lo) / (N_BRUTE - 1)
-        near = lb >= best[:, None] - 1e-6
-        idx = np.arange(N_BRUTE)
-        first = np.where(near, idx, N_BRUTE).min(axis=1)
-        last = np.where(near, idx, -1).max(axis=1)
-        one_run = (near.sum(axis=1) == last - first + 1) & ~tied
-        mid = lo + hb * 0.5 * (first + last)
-        err = np.abs(w - mid)[one_run] / hb[one_run]
-        assert np.all(err <= 2.0), f"ML off the brute-force maximiser by {err.max():.2f} grid steps"
-        n_cases += y.shape[0]
-        n_pos += int(one_run.sum())
-        n_tied += int(tied.sum())
+def _check(block, sensors, y):
+    """Fuse ``y`` and compare with the brute force; returns (cases, position-checked cases, near-ties)."""
+    est = block.fuse(y)
+    ok = np.all(est.status == 0, axis=1)  # consistent samples (gating is tested elsewhere)
+    y, w = y[ok], est.w[ok]
+    ones = np.ones_like(y, bool)
+    _, _, lo, hi = gate_batch(y, np.ones_like(y), ones, block._a, block._b, block._mag)
+    grid, lb = _brute(sensors, y, lo, hi)
+    best = lb.max(axis=1)
+    w_brute = grid[np.arange(y.shape[0]), lb.argmax(axis=1)]
+    # the block's screening resolution for these samples
+    h_block = (hi - lo) / (block._grid_size(np.ones_like(y), ones, lo, hi) - 1)
+    # 1) value: ML is not below the best brute-force point (table error < 1e-5 nats),
+    #    except for a near-tie of two modes inside one screening cell
+    gap = best - _exact_at(sensors, y, w)
+    tied = gap > 1e-5
+    assert np.all(gap[tied] <= 1e-3), f"ML below the brute-force maximum by {gap.max():.3g} nats"
+    assert np.all(np.abs(w - w_brute)[tied] <= h_block[tied]), "ML in another cell than the global maximum"
+    # 2) position: where the near-maximal set {l >= max - 1e-6} is one run of grid
+    #    points, ML is its midpoint within the brute grid's resolution
+    hb = (hi - lo) / (N_BRUTE - 1)
+    near = lb >= best[:, None] - 1e-6
+    idx = np.arange(N_BRUTE)
+    first = np.where(near, idx, N_BRUTE).min(axis=1)
+    last = np.where(near, idx, -1).max(axis=1)
+    one_run = (near.sum(axis=1) == last - first + 1) & ~tied
+    mid = lo + hb * 0.5 * (first + last)
+    err = np.abs(w - mid)[one_run] / hb[one_run]
+    assert np.all(err <= 2.0), f"ML off the brute-force maximiser by {err.max():.2f} grid steps"
+    return y.shape[0], int(one_run.sum()), int(tied.sum())
+
+
+def _totals(counts):
+    n_cases, n_pos, n_tied = (sum(c[k] for c in counts) for k in range(3))
     assert n_cases >= 9000, n_cases
     assert n_pos >= 0.9 * n_cases, n_pos
     assert n_tied <= 1e-3 * n_cases, n_tied
+
+
+@pytest.mark.parametrize("backend", ["c", "numpy"])
+def test_ml_is_global_maximiser_on_1e4_random_cases(backend):
+    rng = np.random.default_rng(20240605)
+    counts = []
+    for _ in range(N_CONFIGS):
+        sensors, _, y = random_problem(rng, N_SAMPLES)
+        counts.append(_check(MaximumLikelihoodFusion(sensors, interval=False, backend=backend), sensors, y))
+    _totals(counts)
+
+
+@pytest.mark.parametrize("backend", ["c", "numpy"])
+def test_ml_is_global_maximiser_with_laws_100x_to_1e4x_wider(backend):
+    """A sharp law (any family, multimodal included) beside laws 100x to 1e4x wider.
+
+    The wide laws' tables are coarse on the sharp law's screening grid (a
+    node per 6 to 600 screening cells); before the fix their nearest-node
+    steps moved the screen's best point by more than the refinement's two
+    cells (gaps up to 0.01 nats, positions off by up to 6 sharp features).
+    1e4 cases, the tolerances of the test above.
+    """
+    from ratetable.fusion import SensorModel
+    from ratetable.stats import Normal
+
+    from tests.fusion.cases import random_law
+
+    rng = np.random.default_rng(20261217)
+    counts = []
+    for _ in range(N_CONFIGS):
+        scale = float(rng.uniform(0.5, 3.0))
+        sensors = [SensorModel("sharp", random_law(rng, scale))]
+        for j in range(int(rng.integers(1, 3))):
+            ratio = 10.0 ** rng.uniform(1.5, 4.0)
+            law = Normal(0.0, ratio * scale) if j == 0 else random_law(rng, ratio * scale)
+            sensors.append(SensorModel(f"wide{j}", law))
+        w = rng.uniform(-15.0, 15.0, N_SAMPLES) * scale
+        y = np.column_stack([w + s.law.rvs(N_SAMPLES, rng) for s in sensors])
+        counts.append(_check(MaximumLikelihoodFusion(sensors, interval=False, backend=backend), sensors, y))
+    _totals(counts)

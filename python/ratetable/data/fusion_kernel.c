@@ -3,7 +3,8 @@
  * rt_ml_solve:
  * A line-by-line translation of MaximumLikelihoodFusion._solve_one and its
  * helpers (_refine_one, _crossing_one) and of _likelihood.scalar_value3 /
- * scalar_value: screen on a grid of nearest table nodes, safeguarded Newton
+ * scalar_value: screen on a grid of nearest table nodes (Taylor values for a
+ * table coarser than two screening steps), safeguarded Newton
  * on the two best local maxima, the w = 0 cusp candidate of magnitude
  * sensors, the flat-top midpoint, the likelihood interval.  The Python
  * scalar path is the reference; tests/fusion/test_kernels.py checks that
@@ -42,6 +43,8 @@ typedef struct {
  * (as ml._CROSS_REL): 1e-12 nats for the flat-top edges, ~2e-6 nats (~1e-6 sigma) for the interval */
 #define CROSS_REL 1e-6
 #define MAXG 4097
+/* a table coarser than this many screening steps is screened by Taylor values (as _likelihood.COARSE_NODE) */
+#define COARSE_NODE 2.0
 
 static inline int64_t clampk(double u, int64_t kmax) {
     int64_t k = (int64_t)u; /* truncation, as Python int() and numpy astype */
@@ -173,11 +176,28 @@ static int64_t grid_size(double lo, double hi, double spacing, double fmin, int6
     return ng > cap ? cap : ng;
 }
 
-/* Nearest-node screen of l on ng points from lo with step h. */
-static void screen(const item *it, int m, double lo, double h, int64_t ng, double *lg) {
+/* Screen of l on ng points from lo with step h: nearest table nodes, except for a sensor whose node
+ * spacing (in w) exceeds coarse * h, which gets the Taylor value of v1 (as ml._solve_one): a coarse
+ * table's nearest values are steps several screening cells wide, which would move the best screening
+ * point further than the refinement's two cells.  coarse = INFINITY: nearest nodes only (PM). */
+static void screen(const item *it, int m, double lo, double h, int64_t ng, double coarse, double *lg) {
     for (int64_t j = 0; j < ng; j++) lg[j] = 0.0;
     for (int i = 0; i < m; i++) {
         const rt_tab *t = it[i].t;
+        if (1.0 / it[i].b > coarse * h) {
+            const double a = it[i].a, b = it[i].b, delta = t->delta;
+            const double *l = t->l, *d1 = t->d1, *d2 = t->d2;
+            const int64_t kmax = t->kmax;
+            const int mag = it[i].mag;
+            for (int64_t j = 0; j < ng; j++) {
+                double x = lo + h * (double)j;
+                double u = a - (mag ? fabs(x) : x) * b;
+                int64_t k = clampk(u, kmax);
+                double tt = (u - 0.5 - (double)k) * delta;
+                lg[j] += l[k] + tt * (d1[k] + 0.5 * tt * d2[k]);
+            }
+            continue;
+        }
         for (int64_t j = 0; j < ng; j++) {
             double x = lo + h * (double)j;
             lg[j] += t->l[clampk(it[i].a - (it[i].mag ? fabs(x) : x) * it[i].b, t->kmax)];
@@ -196,7 +216,7 @@ static int solve_one(int n, const rt_tab *tabs, const int8_t *magv, const double
     if (m == 0) return 1;
     int64_t ng = grid_size(lo, hi, o->grid_spacing, fmin, 9, o->max_grid < MAXG ? o->max_grid : MAXG);
     double h = (hi - lo) / (double)(ng - 1);
-    screen(it, m, lo, h, ng, lg);
+    screen(it, m, lo, h, ng, COARSE_NODE, lg);
     int64_t g1 = 0;
     for (int64_t j = 1; j < ng; j++) if (lg[j] > lg[g1]) g1 = j;
     double x, lx, cx;
@@ -283,7 +303,7 @@ static int pm_one(int n, const rt_tab *tabs, const int8_t *magv, const double *f
     if (m == 0) return 1;
     int64_t ng = grid_size(lo, hi, o->grid_spacing, fmin, 9, o->max_grid < MAXG ? o->max_grid : MAXG);
     double h = (hi - lo) / (double)(ng - 1);
-    screen(it, m, lo, h, ng, lg);
+    screen(it, m, lo, h, ng, INFINITY, lg);
     double top = -INFINITY;
     for (int64_t j = 0; j < ng; j++) top = lg[j] > top ? lg[j] : top;
     /* hull of the cells with mass (within mass_drop nats of the maximum), one cell of margin */

@@ -21,7 +21,16 @@ import math
 
 import numpy as np
 
-__all__ = ["Likelihood"]
+__all__ = ["Likelihood", "COARSE_NODE"]
+
+#: The ML screen takes a sensor's Taylor value instead of its nearest node when the table's node
+#: spacing in w, ``s delta``, exceeds this many screening steps (as the C kernel's ``COARSE_NODE``).
+#: A table much wider than the sharpest law's (widths 100x apart: a node per ~6 screening cells)
+#: is a staircase on the screen; its steps moved the best screening point beyond the refinement's
+#: reach of two cells.  Up to two steps per node (widths up to 32x apart at the C spacing) the
+#: nearest values keep the global maximum (tests/fusion/test_ml_global.py, ratios from 30x up);
+#: the threshold is not lower because a Taylor screen costs ~3x a nearest one per point.
+COARSE_NODE = 2.0
 
 
 class Likelihood:
@@ -55,13 +64,24 @@ class Likelihood:
     def _col(v, w):
         return v if w.ndim == 1 else v[:, None]
 
-    def nearest(self, w: np.ndarray) -> np.ndarray:
-        """Coarse ``l(w) - const`` from nearest nodes, ``w`` of shape (M,) or (M, k)."""
+    def nearest(self, w: np.ndarray, h: np.ndarray | None = None) -> np.ndarray:
+        """Coarse ``l(w) - const`` from nearest nodes, ``w`` of shape (M,) or (M, k).
+
+        With the screening steps ``h`` (shape (M,)), a sensor whose node spacing
+        exceeds ``COARSE_NODE * h`` in a row gets its Taylor value there (the ML screen).
+        """
         tot = None
         for tab, mag, a, b, _, mask, kmax in self.items:
             hw = np.abs(w) if mag else w
             u = self._col(a, w) - hw * self._col(b, w)
-            v = tab.l.take(u.astype(np.intp), mode="clip")
+            k = u.astype(np.intp)
+            v = tab.l.take(k, mode="clip")
+            if h is not None:
+                coarse = 1.0 / b > COARSE_NODE * h
+                if coarse.any():
+                    t = (u - 0.5 - k) * tab.delta
+                    vt = v + t * (tab.d1.take(k, mode="clip") + 0.5 * t * tab.d2.take(k, mode="clip"))
+                    v = np.where(self._col(coarse, w), vt, v)
             if mask is not None:
                 v *= self._col(mask, w)
             tot = v if tot is None else tot + v

@@ -11,7 +11,11 @@ from one start is not enough.  Per sample, all in array operations:
    global maximum lies there.
 2. **Screen.** ``l`` on ``G`` equally spaced points of ``[L, R]`` (spacing at
    most ``grid_spacing`` feature scales of the sharpest law, from nearest
-   table nodes).  The best point, and the best other local maximum when it
+   table nodes; a law whose table is coarser than two screening steps,
+   at the C spacing a law more than 32x wider than the sharpest, by its
+   Taylor value instead:
+   its nearest values are a staircase whose steps, several cells wide,
+   would move the best point beyond the refinement's two cells).  The best point, and the best other local maximum when it
    is within ``tie_margin`` nats, are the candidates.
 3. **Refine.** Safeguarded Newton on ``l'`` within two grid cells of
    each candidate (bisection when a step leaves the cell or the curvature
@@ -39,7 +43,7 @@ import math
 import numpy as np
 
 from ratetable.errors import FusionError
-from ratetable.fusion._likelihood import Likelihood, scalar_tables, scalar_value, scalar_value3
+from ratetable.fusion._likelihood import COARSE_NODE, Likelihood, scalar_tables, scalar_value, scalar_value3
 from ratetable.fusion.base import FusionBlock
 
 __all__ = ["MaximumLikelihoodFusion", "HALF_CHI2_95"]
@@ -53,8 +57,9 @@ _FLAT_STEPS = 30
 #: A level crossing (streaming path and C kernel) is converged when ``l - level`` is within this fraction
 #: of the drop ``l(x) - level``: 1e-12 nats for the flat-top edges, ~2e-6 nats (~1e-6 sigma) for the interval.
 _CROSS_REL = 1e-6
-#: Default screening spacing of the C kernel [feature scales] (see ``grid_spacing``).
+#: Default screening spacing of the C kernel and of the numpy backend [feature scales] (see ``grid_spacing``).
 _C_SPACING = 0.25
+_NUMPY_SPACING = 0.5
 #: Streaming path: screens of at most this many (point, sensor) evaluations run in plain Python.
 _PY_SCREEN = 512
 
@@ -72,12 +77,16 @@ class MaximumLikelihoodFusion(FusionBlock):
         ``flat_tol`` nats of the maximum.
     grid_spacing : float, optional
         Screening grid spacing in units of the sharpest law's feature scale.
-        Default 0.25 with ``backend="c"``, 1.0 with ``"numpy"``.  The
+        Default 0.25 with ``backend="c"``, 0.5 with ``"numpy"``.  The
         per-sample screen (C kernel, streaming) at spacing 1 picked the
         lower of two near-tied modes 0.003-0.01 nats below the global
         maximum in 3 of 1e4 random multimodal cases; at 0.25, none (the
         numpy batch screens each chunk at its finest sample's need, in
-        practice finer than 1).
+        practice finer than 1).  Beside a law 100x-1e4x wider, the numpy
+        batch at spacing 1 left 1e-5-nat flat maxima (a uniform-normal's
+        soft edge against the wide law's faint slope) up to 0.25 sigma
+        off: the refinement's four-cell bracket is too wide for its
+        Newton steps there; at 0.5, within the brute-force tolerance.
     max_grid : int
         Upper limit of screening points per sample.
     tie_margin : float
@@ -104,7 +113,7 @@ class MaximumLikelihoodFusion(FusionBlock):
         if not flat_tol > 0:
             raise FusionError(f"flat_tol must be > 0, got {flat_tol!r}")
         if grid_spacing is None:
-            grid_spacing = _C_SPACING if backend == "c" else 1.0
+            grid_spacing = _C_SPACING if backend == "c" else _NUMPY_SPACING
         if not grid_spacing > 0:
             raise FusionError(f"grid_spacing must be > 0, got {grid_spacing!r}")
         self.flat_tol = float(flat_tol)
@@ -149,7 +158,7 @@ class MaximumLikelihoodFusion(FusionBlock):
         ng = self._grid_size(s, used, lo, hi)
         h = (hi - lo) / (ng - 1)
         grid = lo[:, None] + h[:, None] * np.arange(ng)
-        lg = lik.nearest(grid)
+        lg = lik.nearest(grid, h)
         rows = np.arange(m)
         g1 = lg.argmax(axis=1)
         x, lx, cx = self._refine(lik, grid, lg, g1, lo, hi, h)
@@ -283,12 +292,12 @@ class MaximumLikelihoodFusion(FusionBlock):
         if self.backend == "c":
             return self._kernel.one(y, s, used, lo, hi)
         items = []
-        larrs = []
+        tabs = []
         feat = math.inf
         for i in range(self.n):
             if not used[i]:
                 continue
-            larrs.append(self.tables[i].l)
+            tabs.append(self.tables[i])
             x0, inv_d, delta, kmax, l, d1, d2 = tab = self._stab[i]
             inv_s = 1.0 / s[i]
             items.append(((y[i] * inv_s - x0) * inv_d + 0.5, inv_s * inv_d, inv_s, self._mag_l[i], tab))
@@ -300,7 +309,17 @@ class MaximumLikelihoodFusion(FusionBlock):
             # small screens: plain Python beats numpy's per-call overhead on 1-sample arrays
             lgl = [0.0] * ng
             for a, b, _, mag, tab in items:
-                lt, kmax = tab[4], tab[3]
+                delta, kmax, lt, d1, d2 = tab[2:]
+                if 1.0 / b > COARSE_NODE * h:
+                    # a coarse table: its Taylor value (see _likelihood.COARSE_NODE)
+                    for j in range(ng):
+                        x = lo + h * j
+                        u = a - (abs(x) if mag else x) * b
+                        k = int(u)
+                        k = 0 if k < 0 else (kmax if k > kmax else k)
+                        t = (u - 0.5 - k) * delta
+                        lgl[j] += lt[k] + t * (d1[k] + 0.5 * t * d2[k])
+                    continue
                 for j in range(ng):
                     x = lo + h * j
                     k = int(a - (abs(x) if mag else x) * b)
@@ -309,9 +328,14 @@ class MaximumLikelihoodFusion(FusionBlock):
         else:
             grid = lo + h * np.arange(ng)
             lg = np.zeros(ng)
-            for (a, b, _, mag, _), larr in zip(items, larrs):
+            for (a, b, _, mag, tab), tb in zip(items, tabs):
                 u = a - (np.abs(grid) if mag else grid) * b
-                lg += larr.take(u.astype(np.intp), mode="clip")
+                k = np.clip(u.astype(np.intp), 0, tab[3])
+                if 1.0 / b > COARSE_NODE * h:
+                    t = (u - 0.5 - k) * tab[2]
+                    lg += tb.l[k] + t * (tb.d1[k] + 0.5 * t * tb.d2[k])
+                else:
+                    lg += tb.l[k]
             lgl = lg.tolist()
             g1 = int(lg.argmax())
         best = self._refine_one(items, lgl, g1, lo, h, ng)
