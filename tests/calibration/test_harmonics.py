@@ -89,7 +89,10 @@ def test_calibration_as_an_encoder_grade():
         law = g.random_law.law_at(a + 1 * DEG)  # inside the face's sector
         assert law == res.face_law(i)
         assert abs(law.mean()) < 0.05 * ARCSEC
-        if res.faces[i].non_normal:
+        # the mixture exactly where the face's law says so (Pearson rejects the normal law and BIC picks K >= 2)
+        if res.faces[i].multimodal:
             assert law.n_components == 2 and law.means[1] - law.means[0] > 0.15 * ARCSEC
+        else:
+            assert law.n_components == 1
     bimodal = truth.bimodal()
     assert np.mean([g.random_law.law_at(a).n_components == 2 for a in res.angles] == bimodal) >= 0.8

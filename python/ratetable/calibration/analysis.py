@@ -1,6 +1,9 @@
 """Encoder calibration analysis: per-face error laws and the systematic error.
 
-For each prism face (the readings at one nominal angle):
+Readings are grouped into faces by the prism's nominal face angles
+(:func:`ratetable.calibration.faces.group_faces`: face count from the
+``# faces = N`` metadata or inferred, wrap-around at 0/360 deg, merged
+logged angles reported).  For each face:
 
 1. a normal law by maximum likelihood and a polygaussian law with the
    paper's N = 2 components by EM; BIC over K = 1..``max_components``
@@ -11,7 +14,15 @@ For each prism face (the readings at one nominal angle):
    critical value at ``alpha`` and the verdict.  A face is flagged
    *non-normal* when the normal law is rejected (the paper's criterion for
    Figure 1);
-3. the systematic error at the face: the polygaussian's weighted mean, the
+3. the face's law (:attr:`FaceResult.law`) needs both kinds of evidence:
+   ``polygaussian`` only where the normal law is rejected *and* BIC picks
+   K >= 2 (and the mixture is accepted; ``neither`` if it is rejected too);
+   everywhere else ``normal``.  Pearson alone rejects a truly normal face
+   with probability ``alpha``, so over 24-72 faces it flags 1.2-3.6 normal
+   faces (P[at least one] = 71-97 % at 0.05); requiring BIC's K >= 2 as
+   well brings the false label rate down to what docs/calibration.md
+   states (measured on synthetic prisms);
+4. the systematic error at the face: the polygaussian's weighted mean, the
    MSE-optimal point estimate the paper uses.  For an ML mixture fit it
    equals the sample mean, so its standard error is ``std / sqrt(n)``
    whatever the law.
@@ -35,6 +46,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ratetable.calibration.faces import FaceGrouping, group_faces
 from ratetable.calibration.harmonics import HarmonicFit, fit_harmonics
 from ratetable.calibration.prism import PrismData
 from ratetable.errors import ConfigError
@@ -101,10 +113,17 @@ class FaceResult:
         return self.std / math.sqrt(self.n)
 
     @property
+    def multimodal(self) -> bool:
+        """Both tests see a second component: Pearson rejects the normal law and BIC picks K >= 2."""
+        return self.normal_test.reject and self.bic_components >= 2
+
+    @property
     def law(self) -> str:
-        """``"normal"`` if the normal law is accepted, else ``"polygaussian"`` if
-        the mixture is accepted, else ``"neither"``."""
-        if not self.normal_test.reject:
+        """The face's law: ``"polygaussian"`` where :attr:`multimodal` and the mixture is
+        accepted, ``"neither"`` where :attr:`multimodal` and the mixture is rejected (or
+        missing), else ``"normal"`` (also where Pearson alone rejects the normal law:
+        without BIC's K >= 2 that is the test's size, ``alpha`` of normal faces)."""
+        if not self.multimodal:
             return "normal"
         if self.poly_test is not None and not self.poly_test.reject:
             return "polygaussian"
@@ -135,6 +154,16 @@ class CalibrationResult:
     resolution: float | None
     source: str
     settings: dict = field(default_factory=dict)
+    grouping: FaceGrouping | None = None
+
+    def describe(self) -> list[str]:
+        """Lines for the user: the face grouping and the law counts with the labelling rule."""
+        lines = self.grouping.describe() if self.grouping is not None else []
+        laws = [f.law for f in self.faces]
+        lines.append(f"laws: {laws.count('polygaussian')} polygaussian, {laws.count('normal')} normal, "
+                     f"{laws.count('neither')} neither (polygaussian only where Pearson rejects the normal law "
+                     f"at alpha {self.alpha:g} and BIC picks K >= 2)")
+        return lines
 
     @property
     def angles(self) -> np.ndarray:
@@ -151,13 +180,13 @@ class CalibrationResult:
     def face_law(self, i: int) -> PolyGaussian:
         """Identified random-error law at face ``i`` [rad], centred on the fitted series.
 
-        The normal law where Pearson accepts it, else the 2-component mixture
-        (the paper's choice), shifted by ``-(c0 + dA0(face))`` so that
+        The 2-component mixture at a :attr:`FaceResult.multimodal` face (law
+        ``polygaussian`` or ``neither``), else the normal law, shifted by ``-(c0 + dA0(face))`` so that
         ``reading = phi + dA0(phi) + n`` with ``n`` from this law.
         """
         f = self.faces[i]
         shift = -float(self.harmonics(f.face))
-        if f.non_normal and f.poly is not None:
+        if f.multimodal and f.poly is not None:
             return f.poly.shifted(shift)
         n = f.normal.shifted(shift)
         return PolyGaussian((1.0,), (n.mu,), (n.sigma,))
@@ -277,7 +306,8 @@ def analyse_prism(
         raise ConfigError(f"resolution must be >= 0, got {resolution!r}")
     elif resolution == 0:
         resolution = None
-    groups = data.faces()
+    grouping = group_faces(data.face, data.error, metadata=data.metadata(), source=data.source)
+    groups = list(grouping.groups)
     if len(groups) < 2 * n_harmonics + 2:
         raise ConfigError(
             f"{data.source}: {len(groups)} faces cannot determine {n_harmonics} harmonics "
@@ -301,4 +331,4 @@ def analyse_prism(
     harm = fit_harmonics(phi, y, n_harmonics, sigma=se)
     settings = {"alpha": alpha, "n_harmonics": n_harmonics, "max_components": max_components,
                 "n_starts": n_starts, "seed": seed}
-    return CalibrationResult(faces, harm, float(alpha), resolution, data.source, settings)
+    return CalibrationResult(faces, harm, float(alpha), resolution, data.source, settings, grouping)

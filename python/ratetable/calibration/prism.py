@@ -25,13 +25,11 @@ from pathlib import Path
 import numpy as np
 
 from ratetable.errors import ConfigError
-from ratetable.units import DEG, arcsec_to_rad, deg_to_rad, rad_to_arcsec, rad_to_deg
+from ratetable.units import arcsec_to_rad, deg_to_rad, rad_to_arcsec, rad_to_deg
 
 __all__ = ["PrismData", "read_prism_csv", "write_prism_csv", "REQUIRED_COLUMNS"]
 
 REQUIRED_COLUMNS = ("face_deg", "error_arcsec")
-#: Face angles closer than this are the same face [rad].
-FACE_TOL = 1e-6 * DEG
 
 
 @dataclass(frozen=True)
@@ -75,11 +73,10 @@ class PrismData:
         return out
 
     def faces(self) -> list[tuple[float, np.ndarray]]:
-        """``(face angle [rad], errors [rad])`` per face, sorted by angle."""
-        order = np.argsort(self.face, kind="stable")
-        f, e = self.face[order], self.error[order]
-        cut = np.flatnonzero(np.diff(f) > FACE_TOL) + 1
-        return [(float(ff[0]), ee) for ff, ee in zip(np.split(f, cut), np.split(e, cut))]
+        """``(face angle [rad], errors [rad])`` per nominal face, sorted (:func:`ratetable.calibration.faces.group_faces`)."""
+        from ratetable.calibration.faces import group_faces
+
+        return list(group_faces(self.face, self.error, metadata=self.metadata(), source=self.source).groups)
 
 
 def read_prism_csv(path: str | Path) -> PrismData:

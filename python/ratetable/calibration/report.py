@@ -116,6 +116,10 @@ def summary_dict(res: CalibrationResult) -> dict:
         "polygaussian_rejected_faces": int(sum(1 for f in res.faces if f.poly_test is not None and f.poly_test.reject)),
         "polygaussian_missing_faces": int(sum(1 for f in res.faces if f.poly is None)),
         "bic_multimodal_faces": int(sum(1 for f in res.faces if f.bic_components > 1)),
+        "law_faces": {k: int(sum(1 for f in res.faces if f.law == k)) for k in ("normal", "polygaussian", "neither")},
+        "law_rule": "polygaussian (or neither, if the mixture is rejected too) only where Pearson rejects the "
+                    "normal law at alpha and BIC picks K >= 2; else normal",
+        "face_grouping": res.grouping.as_dict() if res.grouping is not None else None,
         "harmonics": {
             "c0_arcsec": _as(h.c0), "c0_se_arcsec": _as(h.c0_se),
             "A_arcsec": [_as(v) for v in h.A], "A_se_arcsec": [_as(v) for v in h.A_se],

@@ -67,6 +67,8 @@ def run(args) -> int:
     print(f"{args.data}: {len(res.faces)} faces, {sum(f.n for f in res.faces)} readings "
           f"in {time.perf_counter() - t0:.1f} s")
     print(f"  normal law rejected at {nn} faces, polygaussian rejected at {npoly} (alpha {res.alpha:g})")
+    for line in res.describe():  # face grouping (what was merged) and the law labels
+        print(f"  {line}")
     for k in range(h.n_harmonics):
         print(f"  k={k + 1}: A={rad_to_arcsec(h.A[k]):+.4f} +- {rad_to_arcsec(h.A_se[k]):.4f} arcsec, "
               f"B={rad_to_arcsec(h.B[k]):+.4f} +- {rad_to_arcsec(h.B_se[k]):.4f} arcsec")
