@@ -10,10 +10,14 @@ ORDER = 11
 def register(sub) -> None:
     from ratetable.cli.demo import add_job_options
 
+    from ratetable.config.schema import SECTIONS
+
+    sections = ", ".join(f"[{s}]" for s in SECTIONS)
     p = sub.add_parser("run", help="closed-loop run from a TOML config",
-                       description="Run the closed loop described by CONFIG.toml (sections [run], [loop], "
-                                   "[controller], [sensors], [fusion], [reference], [disturbance], [plant]; unknown "
-                                   "keys are errors) and write a run folder like 'ratetable demo'.")
+                       description=f"Run the closed loop described by CONFIG.toml (sections {sections}; unknown "
+                                   "keys are errors) and write a run folder like 'ratetable demo', streamed as the "
+                                   "run goes. Ctrl-C stops at the end of the current period, keeps the folder "
+                                   "(marked interrupted, with the summary of the part run) and exits 130.")
     p.add_argument("config", metavar="CONFIG.toml", help="run config")
     add_job_options(p)
     p.set_defaults(func=run)
