@@ -374,7 +374,8 @@ def run_job(cfg: RunConfig, out: str | Path | None = None, *, plots: bool | None
     parent = Path(out if out is not None else cfg.run["out"])
     if parent.exists() and not parent.is_dir():
         raise ConfigError(f"output folder {str(parent)!r} is a file, not a folder")
-    bar = tqdm(total=1, unit="step", unit_scale=True, desc=cfg.run["name"], disable=not progress,
+    # no total until the runner says how many periods (a placeholder total would show "0.00/1.00 ?step/s")
+    bar = tqdm(total=None, unit="step", unit_scale=True, desc=cfg.run["name"], disable=not progress,
                file=sys.stderr, leave=False)
 
     def tick(k, n):

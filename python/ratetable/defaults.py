@@ -12,9 +12,12 @@ the config file (rates in deg/s at the edge, SI otherwise).
 from __future__ import annotations
 
 __all__ = ["LOOP", "CONTROLLER", "SENSORS", "FUSION", "RUN", "REFERENCE", "SEGMENT", "DISTURBANCE",
-           "SOURCE", "SOURCE_KINDS", "SOURCE_LOOPS", "SOLVERS", "RK4_BACKENDS", "FEEDBACKS",
+           "GATE", "FUSION_ML", "CONTROLLER_LAW", "SOURCE", "SOURCE_KINDS", "SOURCE_LOOPS", "SOLVERS", "RK4_BACKENDS", "FEEDBACKS",
            "FUSION_METHODS", "FUSION_ONLINE", "FUSION_LSQ", "FUSION_PM", "VALIDATION", "ESTIMATORS",
            "SENSOR_KINDS", "SENSOR_EXTRA"]
+
+#: Tail probability of each law outside its plausible interval: the fusion blocks' consistency gate.
+GATE = 1e-9
 
 #: ``[source] kind`` values: the table the loop talks to (:mod:`ratetable.source`).
 SOURCE_KINDS = ("fmu", "recorded", "remote")
@@ -88,7 +91,7 @@ FUSION = {
     "encoder": True,
     "acc_t": True,
     "acc_c": True,
-    "gate": 1e-9,              # tail probability of each law outside its plausible interval
+    "gate": GATE,              # tail probability of each law outside its plausible interval
     "drop_ratio": 100.0,       # leave out a sensor whose law's std exceeds this times the smallest
     "clk_bound": 0.0,          # bound of the reference clock's relative error [1]
 }
@@ -106,12 +109,32 @@ FUSION_ONLINE = {
 
 #: Keyword defaults of the least-squares block (``ratetable.fusion.lsq``).
 FUSION_LSQ = {
-    "gate": 1e-9,              # tail probability of the consistency gate
+    "gate": GATE,              # tail probability of the consistency gate
 }
 
 #: Keyword defaults of the posterior-mean block (``ratetable.fusion.posterior``).
+#: ML fusion block (ratetable.fusion.ml): gate, flat-top tolerance [nats], grid limits, refinement steps.
+FUSION_ML = {
+    "gate": GATE,              # tail probability of each law outside its plausible interval
+    "flat_tol": 1e-6,          # nats below the maximum that still count as the top (midpoint of a flat top)
+    "max_grid": 257,           # screening points at most
+    "tie_margin": 1.0,         # nats: two modes closer than this are a tie (flagged ambiguous)
+    "newton_steps": 5,         # refinement steps around the best screen point
+    "crossing_steps": 5,       # bisection steps of the likelihood interval's ends
+    "interval": True,          # compute the likelihood interval
+    "backend": "c",            # "c" (kernel) | "numpy" (reference)
+}
+
+#: Designed control laws (ratetable.control.make_controller): keys whose absence means these values.
+CONTROLLER_LAW = {
+    "angle_feedback": "enc_phi",  # angle measurement of the position mode
+    "ff_lead": 0.0,            # s, lead of the model feed-forward
+    "profile_lead": 0.0,       # s, lead of a profile's v_ff
+    "d_weight": 1.0,           # 1, reference weight in the PID's derivative
+}
+
 FUSION_PM = {
-    "gate": 1e-9,
+    "gate": GATE,
     "grid_spacing": 1.0,       # screening grid spacing [feature scales of the sharpest law]
     "fine_spacing": 0.25,      # quadrature spacing [feature scales]
     "max_grid": 257,           # screening points per sample, at most

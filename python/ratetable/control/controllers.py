@@ -53,7 +53,7 @@ from __future__ import annotations
 import math
 from typing import Mapping
 
-from ratetable.defaults import CONTROLLER
+from ratetable.defaults import CONTROLLER, CONTROLLER_LAW
 from ratetable.control.feedforward import ModelFeedForward
 from ratetable.control.linear import ANGLE_FEEDBACK, RATE_FEEDBACK
 from ratetable.errors import ConfigError
@@ -136,7 +136,8 @@ class ModelPIController(PIRateController):
     def __init__(self, reference, dt: float, *, kp: float, ki: float, v_limit: float = CONTROLLER["v_limit"],
                  t_track: float = CONTROLLER["t_track"], feedback: str = "gyro_w", angle_feedback: str = "enc_phi",
                  feedforward: str = "model", ff_terms=("friction", "cogging", "backemf", "inertia"), params=None,
-                 ff_lead: float = 0.0, profile_lead: float = 0.0):
+                 ff_lead: float = CONTROLLER_LAW["ff_lead"],
+                 profile_lead: float = CONTROLLER_LAW["profile_lead"]):
         _check(dt, v_limit, t_track, feedback, angle_feedback)
         self.ref = _Reference(reference)
         self.ff_mode = feedforward
@@ -223,7 +224,8 @@ class PositionPIController(_Synchronised):
     def __init__(self, reference, dt: float, *, kp: float, ki: float, v_limit: float = CONTROLLER["v_limit"],
                  t_track: float = CONTROLLER["t_track"], feedback: str = "gyro_w", angle_feedback: str = "enc_phi",
                  feedforward: str = "model", ff_terms=("friction", "cogging", "backemf", "inertia"), params=None,
-                 ff_lead: float = 0.0, profile_lead: float = 0.0):
+                 ff_lead: float = CONTROLLER_LAW["ff_lead"],
+                 profile_lead: float = CONTROLLER_LAW["profile_lead"]):
         super().__init__(reference, dt, v_limit, t_track, feedback, angle_feedback, feedforward, ff_terms, params,
                          ff_lead, profile_lead)
         for name, val in (("kp", kp), ("ki", ki)):
@@ -257,10 +259,11 @@ class PIDController(_Synchronised):
     """
 
     def __init__(self, reference, dt: float, *, mode: str = "rate", kp: float, ki: float, kd: float,
-                 t_filter: float, d_weight: float = 1.0, v_limit: float = CONTROLLER["v_limit"], t_track: float = CONTROLLER["t_track"],
+                 t_filter: float, d_weight: float = CONTROLLER_LAW["d_weight"], v_limit: float = CONTROLLER["v_limit"], t_track: float = CONTROLLER["t_track"],
                  feedback: str = "gyro_w", angle_feedback: str = "enc_phi", feedforward: str = "model",
                  ff_terms=("friction", "cogging", "backemf", "inertia"), params=None,
-                 ff_lead: float = 0.0, profile_lead: float = 0.0):
+                 ff_lead: float = CONTROLLER_LAW["ff_lead"],
+                 profile_lead: float = CONTROLLER_LAW["profile_lead"]):
         super().__init__(reference, dt, v_limit, t_track, feedback, angle_feedback, feedforward, ff_terms, params,
                          ff_lead, profile_lead)
         if mode not in ("rate", "position"):
@@ -320,7 +323,8 @@ class LQRController(_Synchronised):
                  v_limit: float = CONTROLLER["v_limit"], t_track: float = CONTROLLER["t_track"],
                  feedback: str = "gyro_w", angle_feedback: str = "enc_phi", feedforward: str = "model",
                  ff_terms=("friction", "cogging", "backemf", "inertia"), params=None,
-                 ff_lead: float = 0.0, profile_lead: float = 0.0):
+                 ff_lead: float = CONTROLLER_LAW["ff_lead"],
+                 profile_lead: float = CONTROLLER_LAW["profile_lead"]):
         super().__init__(reference, dt, v_limit, t_track, feedback, angle_feedback, feedforward, ff_terms, params,
                          ff_lead, profile_lead)
         if mode not in ("rate", "position"):
@@ -390,10 +394,11 @@ def make_controller(cfg: Mapping, reference, *, rate: float, feedback: str, feed
         ff = "none"
     common = dict(v_limit=float(cfg.get("v_limit", CONTROLLER["v_limit"])),
                   t_track=float(cfg.get("t_track", CONTROLLER["t_track"])),
-                  feedback=feedback, angle_feedback=cfg.get("angle_feedback", "enc_phi"),
+                  feedback=feedback, angle_feedback=cfg.get("angle_feedback", CONTROLLER_LAW["angle_feedback"]),
                   feedforward=ff, ff_terms=tuple(cfg.get("ff_terms", ("friction", "cogging", "backemf", "inertia"))),
-                  params=params, ff_lead=float(cfg.get("ff_lead", 0.0) if ff_lead is None else ff_lead),
-                  profile_lead=float(cfg.get("profile_lead", 0.0) if profile_lead is None else profile_lead))
+                  params=params, ff_lead=float(cfg.get("ff_lead", CONTROLLER_LAW["ff_lead"]) if ff_lead is None else ff_lead),
+                  profile_lead=float(cfg.get("profile_lead", CONTROLLER_LAW["profile_lead"]) if profile_lead is None
+                                     else profile_lead))
 
     def need(*names):
         missing = [n for n in names if n not in cfg]

@@ -23,6 +23,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ratetable.defaults import GATE
 from ratetable.errors import FusionError
 from ratetable.fusion.gating import gate_batch, gate_one
 from ratetable.fusion.model import (
@@ -45,7 +46,7 @@ from ratetable.fusion.tables import table_for
 __all__ = ["FusionBlock", "DEFAULT_GATE"]
 
 #: Tail probability outside a law's plausible interval (the gate).
-DEFAULT_GATE = 1e-9
+DEFAULT_GATE = GATE
 #: Probability of the reported intervals.
 LEVEL = 0.95
 #: Flag bit set -> tuple of flag names (all 16 combinations, precomputed for the streaming path).

@@ -42,6 +42,7 @@ import math
 
 import numpy as np
 
+from ratetable.defaults import FUSION_ML as D
 from ratetable.errors import FusionError
 from ratetable.fusion._likelihood import COARSE_NODE, Likelihood, scalar_tables, scalar_value, scalar_value3
 from ratetable.fusion.base import FusionBlock
@@ -106,9 +107,10 @@ class MaximumLikelihoodFusion(FusionBlock):
 
     method = "ml"
 
-    def __init__(self, sensors, *, gate: float = 1e-9, flat_tol: float = 1e-6, grid_spacing: float | None = None,
-                 max_grid: int = 257, tie_margin: float = 1.0, newton_steps: int = 5, crossing_steps: int = 5,
-                 interval: bool = True, backend: str = "c"):
+    def __init__(self, sensors, *, gate: float = D["gate"], flat_tol: float = D["flat_tol"],
+                 grid_spacing: float | None = None, max_grid: int = D["max_grid"], tie_margin: float = D["tie_margin"],
+                 newton_steps: int = D["newton_steps"], crossing_steps: int = D["crossing_steps"],
+                 interval: bool = D["interval"], backend: str = D["backend"]):
         super().__init__(sensors, gate=gate)
         if not flat_tol > 0:
             raise FusionError(f"flat_tol must be > 0, got {flat_tol!r}")
