@@ -7,7 +7,7 @@
    hour as CSV takes ~50 s and 1.2 GB of disk, and its memory is flat too).
    The figure is the growth: peak(3600 s) - peak(60 s) of the same case.
    Target: under 50 MB.
-2. The recorder's cost per period: the same 20 s loop (PI on the gyro,
+2. The recorder's cost per period: the same 60 s loop (PI on the gyro,
    sensors on) into a sink that drops the chunks, into memory
    (``MemorySink``) and into a run folder (``RunRecorder``, on the local
    disk), interleaved, best of ``--repeat``; cost = (wall - drop wall) / periods.
@@ -75,7 +75,7 @@ def recorder_cost(repeat: int, tmp: Path) -> None:
     from ratetable.loop.recorder import MemorySink
     from ratetable.runfolder import RunRecorder
 
-    cfg = loads(CONFIG.format(feedback="gyro_w", hold=19.0), "bench.toml")
+    cfg = loads(CONFIG.format(feedback="gyro_w", hold=59.0), "bench.toml")  # 60 s: fixed costs (meta, fsync) amortised
     best = {"drop": float("inf"), "memory": float("inf"), "run folder": float("inf")}
     with build_run(cfg) as run:
         n = int(round(run.duration * cfg.loop["rate"]))

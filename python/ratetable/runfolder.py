@@ -71,12 +71,16 @@ def _json_safe(x):
     return x
 
 
-def _write_atomic(path: Path, text: str) -> None:
+def _write_atomic(path: Path, text: str, durable: bool = True) -> None:
+    """Write ``text`` to ``path`` through a temporary file and a rename (a reader never sees half a file);
+    ``durable``: fsync first (the metadata and the final status; a progress update need not survive a
+    power loss, and fsync costs milliseconds)."""
     tmp = path.with_name(path.name + ".tmp")
     with open(tmp, "w") as fh:
         fh.write(text)
-        fh.flush()
-        os.fsync(fh.fileno())
+        if durable:
+            fh.flush()
+            os.fsync(fh.fileno())
     os.replace(tmp, path)
 
 
@@ -107,8 +111,8 @@ class RunRecorder:
         self._status({"state": "running", "pid": os.getpid(), "started": _now(), "rows": 0})
 
     # -- files ---------------------------------------------------------------------------
-    def _status(self, d: dict) -> None:
-        _write_atomic(self.dir / STATUS, json.dumps(_json_safe(d), indent=2) + "\n")
+    def _status(self, d: dict, durable: bool = True) -> None:
+        _write_atomic(self.dir / STATUS, json.dumps(_json_safe(d), indent=2) + "\n", durable)
 
     def begin(self, columns: Sequence[tuple[str, str]], info: Mapping | None = None) -> None:
         """Write ``meta.json`` (with ``info``, e.g. the source's description) and open the frame stream.
@@ -148,7 +152,8 @@ class RunRecorder:
         now = time.monotonic()
         if now - self._t_flush >= 1.0:  # rows so far, for a reader while the run goes (cheap: once a second)
             self._t_flush = now
-            self._status({"state": "running", "pid": os.getpid(), "rows": self.rows, "updated": _now()})
+            self._status({"state": "running", "pid": os.getpid(), "rows": self.rows, "updated": _now()},
+                         durable=False)
 
     def event(self, kind: str, t: float | None = None, **data) -> None:
         """Append one event (``kind``, table time ``t`` [s], any JSON data) and flush it."""

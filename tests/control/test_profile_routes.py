@@ -4,7 +4,7 @@ Two routes to one law on one profile CSV:
 
 * ``run``: a run config ``[controller]`` (the gains ``ratetable design``
   writes, :func:`ratetable.control.report.write_gains`) plus ``[reference]
-  profile = "<csv>"``, through :func:`ratetable.report.job.run_job` (the
+  profile = "<csv>"``, through :func:`ratetable.compose.run_job` (the
   reference it builds is :class:`ratetable.loop.ProfileReference`);
 * Python: :func:`ratetable.control.make_controller` with the same
   ``[controller]`` table and :meth:`ratetable.profiles.Profile.from_csv` of
@@ -38,7 +38,7 @@ from ratetable.control.report import write_gains
 from ratetable.loop import LoopRunner
 from ratetable.plant import Plant
 from ratetable.profiles import Profile
-from ratetable.report.job import run_job
+from ratetable.compose import run_job
 
 A, F, T_END, H = math.radians(20.0), 2.0, 1.5, 2.5e-3
 LAWS = [("pi", "rate"), ("pi", "position"), ("pid", "rate"), ("pid", "position"), ("lqr", "rate"), ("lqr", "position")]
@@ -71,7 +71,7 @@ def test_run_with_profile_file_equals_python_api(tmp_path, table_fmu, profile_cs
     cfg_file.write_text(gains.read_text() + f'[run]\nname = "routes"\nplots = false\n[sensors]\nenabled = false\n'
                                             f'[reference]\nprofile = "{profile_csv.as_posix()}"\n')
     cfg = load_config(cfg_file)
-    rec_run = run_job(cfg, tmp_path / "runs", progress=False, fmu_path=table_fmu).recording
+    rec_run = run_job(cfg, tmp_path / "runs", progress=False, fmu_path=table_fmu).recording.recording()
 
     law = {k: v for k, v in cfg.controller.items() if v is not None}
     ctl = make_controller(law, Profile.from_csv(profile_csv), rate=cfg.loop["rate"], feedback=cfg.loop["feedback"])
