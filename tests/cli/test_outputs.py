@@ -48,7 +48,7 @@ def prism(tmp_path):
 @pytest.fixture
 def readings(tmp_path):
     r = tmp_path / "r.csv"
-    r.write_text("t,encoder,gyro,acc_t,acc_c\n0,1.745,1.74502,1.7449,1.746\n")
+    r.write_text("t,encoder,gyro,tangential,centripetal\n0,1.745,1.74502,1.7449,1.746\n")
     return r
 
 

@@ -37,6 +37,7 @@ from ratetable.control import design, make_controller
 from ratetable.control.report import write_gains
 from ratetable.loop import LoopRunner
 from ratetable.plant import Plant
+from ratetable.source import FmuTable
 from ratetable.profiles import Profile
 from ratetable.compose import run_job
 
@@ -76,7 +77,7 @@ def test_run_with_profile_file_equals_python_api(tmp_path, table_fmu, profile_cs
     law = {k: v for k, v in cfg.controller.items() if v is not None}
     ctl = make_controller(law, Profile.from_csv(profile_csv), rate=cfg.loop["rate"], feedback=cfg.loop["feedback"])
     with Plant(table_fmu) as plant:
-        rec_py = LoopRunner(plant, ctl, rate=cfg.loop["rate"]).run(T_END)
+        rec_py = LoopRunner(FmuTable(plant), ctl, rate=cfg.loop["rate"]).run(T_END)
 
     np.testing.assert_array_equal(rec_run.t, rec_py.t)
     np.testing.assert_allclose(rec_run["w_ref"], rec_py["w_ref"], rtol=0, atol=1e-9 * A)

@@ -144,7 +144,7 @@ def test_validate_fusion_csv_pm_at_the_crlb(tmp_path):
     with open(csv_out, newline="") as fh:
         row = next(csv.DictReader(fh))
     assert set(k for k in row if k.startswith(("rmse_", "crlb"))) == {
-        f"rmse_{k}_rad_s" for k in ("encoder", "gyro", "acc_t", "acc_c", "lsq", "ml", "pm")} | {"crlb_rad_s"}
+        f"rmse_{k}_rad_s" for k in ("encoder", "gyro", "tangential", "centripetal", "lsq", "ml", "pm")} | {"crlb_rad_s"}
     n = int(row["n"])
     se = 1 / math.sqrt(2 * n)
     # PM is not beaten by LSQ beyond MC error
