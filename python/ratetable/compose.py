@@ -43,7 +43,7 @@ from ratetable.config.loader import dumps
 from ratetable.config.schema import RunConfig
 from ratetable.errors import ConfigError, RateTableError
 
-__all__ = ["Run", "build_run", "build_reference", "build_suite", "run_job", "JobResult", "make_run_dir", "FILES"]
+__all__ = ["Run", "build_run", "config_warnings", "build_reference", "build_suite", "run_job", "JobResult", "make_run_dir", "FILES"]
 
 #: Files of a run folder (plots: :data:`ratetable.report.plots.PLOTS`).
 FILES = ("recording.csv", "config.toml", "summary.json")
@@ -96,6 +96,16 @@ def build_reference(cfg: RunConfig):
         return ProfileReference.from_csv(cfg.profile)
     segs = [Segment(s["kind"], s["duration"], dps_to_rads(s["rate_dps"]), s["label"]) for s in cfg.segments]
     return SegmentSchedule(segs, w_start=dps_to_rads(cfg.reference["start_dps"]))
+
+
+def config_warnings(cfg: RunConfig) -> list[str]:
+    """What in a valid config will not give what the user probably wants (printed before the run)."""
+    out = []
+    for i, s in enumerate(cfg.segments):
+        if s["settle"] >= s["duration"]:
+            out.append(f"{cfg.where('reference', f'segments[{i}]')}: settle {s['settle']:g} s >= duration "
+                       f"{s['duration']:g} s: this segment gets no statistics")
+    return out
 
 
 def _fmu_file(cfg: RunConfig, fmu_path) -> Path:
@@ -386,6 +396,8 @@ def run_job(cfg: RunConfig, out: str | Path | None = None, *, plots: bool | None
     fusion_stats = None
     try:
         with build_run(cfg, fmu_path=fmu_path, progress=tick) as run:
+            for w in config_warnings(cfg):  # a config that builds, but will not give what was probably meant
+                print(f"warning: {w}", file=sys.stderr)
             run_dir = make_run_dir(parent, cfg.run["name"])
             stamp = datetime.now(timezone.utc).isoformat(timespec="seconds")
             (run_dir / FILES[1]).write_text(dumps(cfg, header=f"resolved config of run {run_dir.name} ({stamp})\n"

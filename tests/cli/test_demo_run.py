@@ -245,3 +245,18 @@ def test_profile_reference_with_feedforward(tmp_path):
     assert abs(s["segments"][0]["err_mean_dph"]) < 1e-3
     assert rads_to_dps(rec["w"][-1]) == pytest.approx(0.5, rel=1e-6)
     assert load_config(d / "config.toml").profile == (tmp_path / "prof.csv").resolve()
+
+
+def test_short_segment_and_unreachable_rate_are_said(tmp_path, capsys):
+    """A segment shorter than its settle gets a reason instead of dashes (and a warning before the run); a
+    reference the table cannot follow (the command at its clamp) is flagged."""
+    cfg = tmp_path / "short.toml"
+    cfg.write_text('[run]\nname = "short"\nplots = false\n[sensors]\nenabled = false\n[reference]\n'
+                   'segments = [{rate_dps = 0.1, duration = 0.5}, {rate_dps = 1e9, duration = 1.5}]\n')
+    assert main(["run", str(cfg), "--out", str(tmp_path / "runs"), "--no-progress"]) == 0
+    cap = capsys.readouterr()
+    assert "[reference] segments[0]: settle 1 s >= duration 0.5 s: this segment gets no statistics" in cap.err
+    assert "note: segment '0:hold': no statistics: settle 1 s >= segment length 0.5 s" in cap.out
+    assert "note: segment '1:hold': the command was at its clamp (v_limit 45 V) in 100 % of" in cap.out
+    s = json.loads((only_run_dir(tmp_path / "runs") / "summary.json").read_text())
+    assert s["segments"][0]["n"] == 0 and s["segments"][1]["command_limit_fraction"] == 1.0

@@ -45,6 +45,11 @@ def segment_windows(cfg, duration: float) -> list[dict]:
     return out
 
 
+#: Share of a settled part with the command at its clamp above which the summary flags the reference as
+#: one the table cannot follow.
+SATURATED = 0.5
+
+
 class _Acc:
     """Count, mean, sum of squared deviations and max |x| of a stream of batches (Chan's merge)."""
 
@@ -80,12 +85,14 @@ class _Acc:
 class SegmentAccumulator:
     """Per-window statistics of ``w - w_ref``, ``gyro_w - w_ref`` and ``w_est - w_ref`` over batches."""
 
-    def __init__(self, windows: Sequence[dict]):
+    def __init__(self, windows: Sequence[dict], v_limit: float | None = None):
         self.windows = list(windows)
         self._acc = [{k: _Acc() for k in ("err", "gyro_err", "est_err")} for _ in self.windows]
+        self._sat = [0] * len(self.windows)
+        self.v_limit = v_limit
         self.truth = self.est = False
 
-    def add(self, t, w, w_ref, gyro_w, w_est=None) -> None:
+    def add(self, t, w, w_ref, gyro_w, w_est=None, v_cmd=None) -> None:
         self.truth |= w is not None
         self.est |= w_est is not None
         e = None if w is None else w - w_ref
@@ -101,6 +108,8 @@ class SegmentAccumulator:
             acc["gyro_err"].add(eg[m])
             if ee is not None:
                 acc["est_err"].add(ee[m])
+            if v_cmd is not None and self.v_limit is not None:
+                self._sat[self.windows.index(win)] += int(np.sum(np.abs(v_cmd[m]) >= self.v_limit * (1 - 1e-12)))
 
     def rows(self) -> list[dict]:
         out = []
@@ -113,6 +122,18 @@ class SegmentAccumulator:
             mx = acc["err"].max_abs if acc["err"].n else None
             row["err_max_abs_rad_s"] = mx
             row["err_max_abs_dph"] = None if mx is None else rads_to_dph(mx)
+            n = acc["gyro_err"].n
+            frac = self._sat[len(out)] / n if n and self.v_limit is not None else None
+            row["command_limit_fraction"] = frac
+            length = win["t_end"] - win["t_start"]
+            if n == 0 and win["settle"] >= length:
+                row["note"] = (f"no statistics: settle {win['settle']:g} s >= segment length {length:g} s "
+                               f"(give the segment a shorter settle)")
+            elif n == 0:
+                row["note"] = "no statistics: the run ended before this segment settled"
+            elif frac is not None and frac > SATURATED:
+                row["note"] = (f"the command was at its clamp (v_limit {self.v_limit:g} V) in {100 * frac:.0f} % of "
+                               f"the settled part: the table cannot follow this reference")
             out.append(row)
         return out
 
@@ -170,7 +191,7 @@ def summarise(rec, cfg, *, run_dir=None, fusion_stats: dict | None = None) -> tu
     else:
         m, final, units, cols = rec.meta, rec.final_state, None, rec.columns
     windows = segment_windows(cfg, m["duration_s"])
-    acc = SegmentAccumulator(windows)
+    acc = SegmentAccumulator(windows, v_limit=cfg.controller.get("v_limit"))
     sq = {"est": [0.0, 0], "gyro": [0.0, 0]}
     first = True
     truth = est = False
@@ -179,7 +200,7 @@ def summarise(rec, cfg, *, run_dir=None, fusion_stats: dict | None = None) -> tu
         w = b.get("w")
         truth |= w is not None
         est |= "w_est" in b
-        acc.add(t, w, b["w_ref"], b["gyro_w"], b.get("w_est"))
+        acc.add(t, w, b["w_ref"], b["gyro_w"], b.get("w_est"), b.get("v_cmd"))
         if w is not None:
             for name, col in (("est", "w_est"), ("gyro", "gyro_w")):
                 if col in b:
@@ -242,6 +263,9 @@ def format_summary(summary: dict) -> str:
         if est:
             line += f" {_f(s.get('est_err_mean_dph'), '10.4f')} {_f(s.get('est_err_std_dph'), '9.4f')}"
         lines.append(line)
+    for s in summary["segments"]:
+        if s.get("note"):
+            lines.append(f"  note: segment {s['label']!r}: {s['note']}")
     lines.append(f"loop: {summary['n_steps']} steps in {summary['loop_wall_s']:.2f} s = "
                  f"{summary['steps_per_s']:,.0f} steps/s, {summary['real_time_factor']:.1f}x real time; "
                  f"total {summary['total_wall_s']:.2f} s (FMU, plots, files)")
