@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import shutil
 
+import pytest
+
 from ratetable.compiler.build import build_fmu, fmu_hash, library_path, source_hash
+from ratetable.errors import FmuError
 
 
 def test_rebuild_only_when_sources_change(tmp_path):
@@ -24,8 +27,13 @@ def test_rebuild_only_when_sources_change(tmp_path):
     assert changed.built and changed.hash != first.hash and fmu_hash(out) == changed.hash
 
 
-def test_corrupt_fmu_is_rebuilt(tmp_path):
+def test_a_file_ratetable_did_not_build_is_rebuilt_only_with_force(tmp_path):
+    """Our builds are atomic (packed to a temporary name, then renamed), so a file at the path without our
+    source hash is somebody else's: refused, and replaced only on request."""
     out = tmp_path / "RateTable.fmu"
     out.write_bytes(b"not a zip")
     assert fmu_hash(out) is None
-    assert build_fmu(out).built
+    with pytest.raises(FmuError, match="exists and was not built by ratetable"):
+        build_fmu(out)
+    assert out.read_bytes() == b"not a zip"
+    assert build_fmu(out, force=True).built

@@ -13,6 +13,8 @@ def add_job_options(p) -> None:
                    help="parent folder of the run folder <timestamp>_<name>/ (default: [run] out, 'runs')")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--fmu", default=None, metavar="PATH",
+                   help="table FMU to run (as [source] fmu; used as given, never rebuilt or written)")
 
 
 def register(sub) -> None:
@@ -34,5 +36,6 @@ def run(args) -> int:
     if args.print_config:
         print(demo_text(), end="")
         return 0
-    res = run_job(load_demo(), args.out, plots=False if args.no_plots else None, progress=not args.no_progress)
+    res = run_job(load_demo(), args.out, plots=False if args.no_plots else None, progress=not args.no_progress,
+                  fmu_path=args.fmu)
     return 130 if res.summary["state"] == "interrupted" else 0

@@ -28,5 +28,5 @@ def run(args) -> int:
     from ratetable.compose import run_job
 
     res = run_job(load_config(args.config), args.out, plots=False if args.no_plots else None,
-                  progress=not args.no_progress)
+                  progress=not args.no_progress, fmu_path=args.fmu)
     return 130 if res.summary["state"] == "interrupted" else 0

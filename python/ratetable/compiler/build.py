@@ -124,6 +124,10 @@ def build_fmu(out: str | os.PathLike | None = None, *, library: str | os.PathLik
     out = Path(out) if out is not None else default_fmu_path()
     lib = Path(library) if library is not None else library_path()
     digest = source_hash(lib, model)
+    if out.exists() and not force and fmu_hash(out) is None:
+        # not an FMU ratetable built (no source hash in it): a user's file is never written over
+        raise FmuError(f"{out} exists and was not built by ratetable (no {_HASH_TAG.rstrip('=')} in its model "
+                       f"description); ratetable does not write over it (use --force to replace it, or another path)")
     if not force and out.exists() and fmu_hash(out) == digest:
         log.info("%s is up to date (%s)", out, digest[:12])
         return BuildResult(out, False, digest)
@@ -143,5 +147,26 @@ def build_fmu(out: str | os.PathLike | None = None, *, library: str | os.PathLik
 
 
 def ensure_fmu(path: str | os.PathLike | None = None) -> Path:
-    """Path of an up-to-date table FMU, building it first if missing or stale."""
-    return build_fmu(path).path
+    """Path of the table FMU to load: ratetable's own, built first if missing or stale; never a user's file
+    written.
+
+    * ``path`` None: the default location (:func:`default_fmu_path`, ``$RATETABLE_FMU`` included); built
+      there when missing or when it is ratetable's own FMU from other sources; a file there that ratetable
+      did not build (no source hash) is used as given, never rebuilt.
+    * ``path`` given: used as given when it exists and is not a stale ratetable FMU (a stale one is an error
+      naming the command that rebuilds it: a file outside the default location is never written).
+    """
+    if path is None:
+        out = default_fmu_path()
+        if out.exists() and fmu_hash(out) is None:
+            log.info("%s was not built by ratetable: used as given, not rebuilt", out)
+            return out
+        return build_fmu(out).path
+    out = Path(path)
+    if not out.is_file():
+        raise FmuError(f"FMU not found: {out}")
+    h = fmu_hash(out)
+    if h is not None and h != source_hash():
+        raise FmuError(f"{out} is a ratetable FMU built from other sources (stale); ratetable rebuilds only its own "
+                       f"default FMU -- rebuild this one with 'ratetable build-fmu --out {out} --force'")
+    return out
