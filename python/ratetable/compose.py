@@ -111,19 +111,15 @@ def config_warnings(cfg: RunConfig) -> list[str]:
 def _fmu_file(cfg: RunConfig, fmu_path) -> Path:
     """The FMU to load: a given one as it is (never rebuilt or written; a stale ratetable FMU is an error),
     else ratetable's own, built first when missing or stale."""
-    from ratetable.compiler.build import build_fmu, default_fmu_path, ensure_fmu, fmu_hash
+    from ratetable.compiler.build import ensure_fmu, own_fmu
 
     if fmu_path is not None:
         return ensure_fmu(fmu_path)
     if cfg.source["fmu"]:
         return ensure_fmu(cfg.source["fmu"])
-
-    default = default_fmu_path()
-    if default.exists() and fmu_hash(default) is None:
-        return default  # $RATETABLE_FMU names a file ratetable did not build: used as given, never written
     # = ensure_fmu(), saying so when the FMU has to be (re)built (first run, edited sources)
     t0 = time.perf_counter()
-    res = build_fmu()
+    res = own_fmu()
     if res.built:
         print(f"built the table FMU {res.path} in {time.perf_counter() - t0:.1f} s (first use or "
               f"sources changed)", file=sys.stderr)

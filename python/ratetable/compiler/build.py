@@ -32,6 +32,7 @@ __all__ = [
     "fmu_hash",
     "build_fmu",
     "ensure_fmu",
+    "own_fmu",
     "BuildResult",
     "table_model",
 ]
@@ -146,22 +147,27 @@ def build_fmu(out: str | os.PathLike | None = None, *, library: str | os.PathLik
     return BuildResult(out, True, digest)
 
 
+def own_fmu() -> BuildResult:
+    """ratetable's FMU at the default location (:func:`default_fmu_path`, ``$RATETABLE_FMU`` included),
+    built there first when missing or built from other sources; a file there that ratetable did not build
+    (no source hash) is used as given, never rebuilt (``built`` False)."""
+    out = default_fmu_path()
+    if out.exists() and fmu_hash(out) is None:
+        log.info("%s was not built by ratetable: used as given, not rebuilt", out)
+        return BuildResult(out, False, "")
+    return build_fmu(out)
+
+
 def ensure_fmu(path: str | os.PathLike | None = None) -> Path:
     """Path of the table FMU to load: ratetable's own, built first if missing or stale; never a user's file
     written.
 
-    * ``path`` None: the default location (:func:`default_fmu_path`, ``$RATETABLE_FMU`` included); built
-      there when missing or when it is ratetable's own FMU from other sources; a file there that ratetable
-      did not build (no source hash) is used as given, never rebuilt.
+    * ``path`` None: :func:`own_fmu`.
     * ``path`` given: used as given when it exists and is not a stale ratetable FMU (a stale one is an error
       naming the command that rebuilds it: a file outside the default location is never written).
     """
     if path is None:
-        out = default_fmu_path()
-        if out.exists() and fmu_hash(out) is None:
-            log.info("%s was not built by ratetable: used as given, not rebuilt", out)
-            return out
-        return build_fmu(out).path
+        return own_fmu().path
     out = Path(path)
     if not out.is_file():
         raise FmuError(f"FMU not found: {out}")

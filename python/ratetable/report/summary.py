@@ -98,7 +98,7 @@ class SegmentAccumulator:
         e = None if w is None else w - w_ref
         eg = gyro_w - w_ref
         ee = None if w_est is None else w_est - w_ref
-        for win, acc in zip(self.windows, self._acc):
+        for iw, (win, acc) in enumerate(zip(self.windows, self._acc)):
             t0 = win["t_start"] + win["settle"]
             m = (t >= t0) & (t < win["t_end"])
             if not m.any():
@@ -109,7 +109,7 @@ class SegmentAccumulator:
             if ee is not None:
                 acc["est_err"].add(ee[m])
             if v_cmd is not None and self.v_limit is not None:
-                self._sat[self.windows.index(win)] += int(np.sum(np.abs(v_cmd[m]) >= self.v_limit * (1 - 1e-12)))
+                self._sat[iw] += int(np.sum(np.abs(v_cmd[m]) >= self.v_limit * (1 - 1e-12)))
 
     def rows(self) -> list[dict]:
         out = []
