@@ -43,6 +43,7 @@ BENCHES: tuple[tuple[str, list[str], list[str]], ...] = (
     ("memory", ["--short", "10", "--hour", "120", "--repeat", "1"], []),
     ("loop_vs_commit", ["--rounds", "3"], []),
     ("calibration_labels", ["1"], []),
+    ("integrators", [], []),
 )
 NAMES = tuple(b[0] for b in BENCHES)
 
