@@ -10,7 +10,10 @@ the config (``<file>: [section] key``) when it refuses:
 * :func:`check_rk4_step`: the RK4 substep against the plant's poles at its
   start state;
 * :func:`check_reachable`: the reference's largest rate against the table's
-  top speed.
+  top speed;
+* :func:`rk4_limit_warning` (after the run): the RK4 substep against the
+  electrical pole inside the amplifier's current limit, at the largest
+  current the run recorded.
 
 docs/closed_loop.md ("Run config") states the rules and their limits.
 """
@@ -22,7 +25,18 @@ import numpy as np
 from ratetable.config.schema import RunConfig
 from ratetable.errors import ConfigError
 
-__all__ = ["check_plant_values", "check_rk4_step", "check_reachable"]
+__all__ = ["check_plant_values", "check_rk4_step", "check_reachable", "rk4_limit_warning", "RK4_MODE_ERROR"]
+
+#: :func:`rk4_limit_warning` warns when RK4's one-step factor for the electrical mode, ``R(-z)``, differs from
+#: the exact ``exp(-z)`` by more than this fraction (from z = h |lambda| = 0.9; at the default substep and
+#: R = 2 Ohm, z = 0.25 and the difference is 1e-5).
+RK4_MODE_ERROR = 0.01
+
+
+def _rk4_gain(z):
+    """RK4's one-step amplification factor ``1 + z + z^2/2 + z^3/6 + z^4/24`` for ``y' = lambda y``, ``z = h
+    lambda``."""
+    return 1 + z + z**2 / 2 + z**3 / 6 + z**4 / 24
 
 
 def check_plant_values(cfg: RunConfig, ranges, fmu_name: str) -> None:
@@ -62,7 +76,7 @@ def check_rk4_step(cfg: RunConfig, plant) -> None:
         raise ConfigError(f"{cfg.where('plant')}: the plant's derivatives are not finite at the start state with "
                           f"these values ({', '.join(f'{k} = {v!r}' for k, v in cfg.plant.items()) or 'defaults'})")
     z = h * lam
-    gain = np.where(lam.real < 0, np.abs(1 + z + z**2 / 2 + z**3 / 6 + z**4 / 24), 0.0)
+    gain = np.where(lam.real < 0, np.abs(_rk4_gain(z)), 0.0)
     if np.max(gain) > 1.0 + 1e-9:
         k = int(np.argmax(gain))
         fast = float(np.max(np.abs(lam[lam.real < 0])))
@@ -119,3 +133,40 @@ def check_reachable(cfg: RunConfig, reference, params: dict) -> None:
                 f"amplifier's output at the command clamp (ke {params['ke']:g} V.s/rad, V_max {params['V_max']:g} V, [controller] v_limit "
                 f"{v_limit if v_limit is not None else 'none'} V, R {params['R']:g} Ohm, kt {params['kt']:g} N.m/A, "
                 f"[disturbance] torque {cfg.disturbance['torque']:g} N.m)")
+
+
+def rk4_limit_warning(cfg: RunConfig, params: dict, i_abs_max: float, h: float) -> str | None:
+    """After a run with ``[loop] solver = "rk4"``: a warning when the largest recorded motor current took the
+    electrical pole where the RK4 substep is inaccurate, else None.
+
+    The amplifier's fold-back ``v_amp = sat(v) - R_lim (i - sat(i, I_max))`` adds ``R_lim (1 - sat'(i))``
+    to the armature's resistance, ``sat'(i) = (1 + (i/I_max)^p)^(-1/p - 1)``, so the pole ``-R_eff/L`` grows
+    from ``-R/L`` to ``-(R + R_lim)/L`` inside the limit, where :func:`check_rk4_step` (at the start state)
+    does not look.  The warning is given when RK4's factor for that mode, ``R(-z)`` with ``z = h R_eff / L``,
+    differs from ``exp(-z)`` by more than :data:`RK4_MODE_ERROR` (bench/integrators.py: with the default
+    gains a run held in the limit has the current wrong by up to 5 %).  ``h``: the substep [s].  Applied when the FMU has ``L``,
+    ``R``, ``R_lim``, ``I_max`` and ``motor.p_lim`` (the product's vocabulary).
+    """
+    keys = ("L", "R", "R_lim", "I_max", "motor.p_lim")
+    if cfg.loop["solver"] != "rk4" or not all(k in params for k in keys) or not np.isfinite(i_abs_max):
+        return None
+    L, R, R_lim, I_max, p = (float(params[k]) for k in keys)
+    slope = 1.0 - (1.0 + (i_abs_max / I_max) ** p) ** (-1.0 / p - 1.0)
+    r_eff = R + R_lim * slope
+
+    def mode_error(z):  # relative error of RK4's one-step factor for the mode, z = h |lambda|
+        return abs(_rk4_gain(-z) - np.exp(-z)) / np.exp(-z)
+
+    z = h * r_eff / L
+    if not mode_error(z) > RK4_MODE_ERROR:
+        return None
+    lo, hi = 0.0, z  # the largest z within RK4_MODE_ERROR (the error grows with z on (0, z]): bisection
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if mode_error(mid) <= RK4_MODE_ERROR else (lo, mid)
+    h_ok = 0.995 * lo * L / r_eff  # printed to 3 digits: kept below the bound
+    return (f"the motor current reached {i_abs_max:.3g} A (I_max {I_max:g} A), where the amplifier's fold-back "
+            f"makes the electrical pole -{r_eff / L:.4g} 1/s (R_eff {r_eff:.3g} Ohm); the RK4 substep {h:.3g} s "
+            f"decays that mode by {_rk4_gain(-z):.3g} per step instead of {np.exp(-z):.3g}, so the trajectory "
+            f"is inaccurate while the current is in its limit (up to 5 % on the current in bench/integrators.py);"
+            f" for such runs use {cfg.where('loop', 'rk4_max_step')} <= {h_ok:.3g} or [loop] solver = \"cvode\"")

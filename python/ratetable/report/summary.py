@@ -195,9 +195,15 @@ def summarise(rec, cfg, *, run_dir=None, fusion_stats: dict | None = None) -> tu
     sq = {"est": [0.0, 0], "gyro": [0.0, 0]}
     first = True
     truth = est = False
+    i_peak = None  # largest recorded |i_motor| [A] (lost periods are NaN rows)
     for b in _batches(rec):
         t = b["t"]
         w = b.get("w")
+        i_m = b.get("i_motor")
+        if i_m is not None:
+            i_m = np.abs(i_m[np.isfinite(i_m)])
+            if i_m.size:
+                i_peak = max(i_peak or 0.0, float(i_m.max()))
         truth |= w is not None
         est |= "w_est" in b
         acc.add(t, w, b["w_ref"], b["gyro_w"], b.get("w_est"), b.get("v_cmd"))
@@ -223,7 +229,15 @@ def summarise(rec, cfg, *, run_dir=None, fusion_stats: dict | None = None) -> tu
         "truth": truth, "segments": acc.rows(), "parameters": m.get("parameters", {}),
         "plant_parameters": m.get("plant_parameters", {}), "final_state": final,
         "units": {k: units[k] for k in cols if k in units} if hasattr(rec, "batches") else units,
+        "i_motor_max_abs_a": i_peak, "warnings": [],
     }
+    if i_peak is not None and m.get("rk4_substeps"):
+        from ratetable.preflight import rk4_limit_warning
+
+        params = {**m.get("plant_parameters", {}), **m.get("parameters", {})}  # the FMU's, then the run's
+        warn = rk4_limit_warning(cfg, params, i_peak, 1.0 / m["rate_hz"] / m["rk4_substeps"])
+        if warn:
+            summary["warnings"].append(warn)
     if est:
         out = dict(fusion_stats or {})
         for name, (ss, nn) in sq.items():
@@ -266,6 +280,8 @@ def format_summary(summary: dict) -> str:
     for s in summary["segments"]:
         if s.get("note"):
             lines.append(f"  note: segment {s['label']!r}: {s['note']}")
+    for w in summary.get("warnings", ()):
+        lines.append(f"warning: {w}")
     lines.append(f"loop: {summary['n_steps']} steps in {summary['loop_wall_s']:.2f} s = "
                  f"{summary['steps_per_s']:,.0f} steps/s, {summary['real_time_factor']:.1f}x real time; "
                  f"total {summary['total_wall_s']:.2f} s (FMU, plots, files)")
