@@ -57,6 +57,7 @@ from ratetable.defaults import CONTROLLER, CONTROLLER_LAW
 from ratetable.control.feedforward import ModelFeedForward
 from ratetable.control.linear import ANGLE_FEEDBACK, RATE_FEEDBACK
 from ratetable.errors import ConfigError
+from ratetable.loop.compiled import law_of
 from ratetable.loop.controllers import PIRateController
 
 __all__ = ["ModelPIController", "PositionPIController", "PIDController", "LQRController", "make_controller", "FEEDFORWARD_MODES"]
@@ -161,6 +162,10 @@ class ModelPIController(PIRateController):
         self._m = measurements
         return super().update(t, measurements)
 
+    def compiled_law(self):
+        """This law in plain numbers for a compiled period loop (:mod:`ratetable.loop.compiled`)."""
+        return law_of(self, ModelPIController, "pi", "rate", ("kp", "ki"))
+
 
 class _Synchronised:
     """Shared parts of the position-synchronised and LQR laws."""
@@ -246,6 +251,10 @@ class PositionPIController(_Synchronised):
         self._phi_off += self.dt * (v - v_star) / (self.ki * self.t_track)
         return v
 
+    def compiled_law(self):
+        """This law in plain numbers for a compiled period loop (:mod:`ratetable.loop.compiled`)."""
+        return law_of(self, PositionPIController, "pi", "position", ("kp", "ki"))
+
 
 class PIDController(_Synchronised):
     """PID on the rate (rate or position mode) with a filtered derivative of ``u = w - d_weight w_ref``.
@@ -309,6 +318,10 @@ class PIDController(_Synchronised):
             self._phi_off += self.dt * (v - v_star) / (self.ki * self.t_track)
         return v
 
+    def compiled_law(self):
+        """This law in plain numbers for a compiled period loop (:mod:`ratetable.loop.compiled`)."""
+        return law_of(self, PIDController, "pid", self.mode, ("kp", "ki", "kd", "t_filter", "d_weight"))
+
 
 class LQRController(_Synchronised):
     """State feedback with integral action (see module docstring and :func:`ratetable.control.design.design_lqr`).
@@ -364,6 +377,10 @@ class LQRController(_Synchronised):
             # z+ = z + dt e - dt (v - v*) / (k_z t_track)   (back-calculation)
             self.z += self.dt * e - self.dt * (v - v_star) / (self.k_z * self.t_track)
         return v
+
+    def compiled_law(self):
+        """This law in plain numbers for a compiled period loop (:mod:`ratetable.loop.compiled`)."""
+        return law_of(self, LQRController, "lqr", self.mode, ("k_w", "k_i", "k_z", "k_phi"))
 
 
 def make_controller(cfg: Mapping, reference, *, rate: float, feedback: str, feedforward=None, params=None,

@@ -84,6 +84,12 @@ class PIRateController:
         self.integral += self.dt * (self.ki * e + (v - v_star) / self.t_track)
         return v
 
+    def compiled_law(self):
+        """This law in plain numbers for a compiled period loop (:mod:`ratetable.loop.compiled`)."""
+        from ratetable.loop.compiled import law_of
+
+        return law_of(self, PIRateController, "pi", "rate", ("kp", "ki"))
+
 
 class TableLoop:
     """No command from the host: the table's own controller closes the loop (``[source] loop = "table"``).

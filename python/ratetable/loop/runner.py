@@ -16,6 +16,16 @@ Period ``k`` (``t_k`` the frame's time), in this order:
    goes to the recorder (a run folder on disk, or memory), so a run's
    memory does not grow with its length.
 
+**Compiled built-in laws.**  When the controller is a built-in law that
+:func:`ratetable.loop.compiled.compiled_law` describes in plain numbers, no
+estimator runs and the source can run that law inside its own compiled period
+loop (``source.compiled_law(spec)``: :class:`~ratetable.source.fmu_table.FmuTable`
+on the C RK4 with FMU-side sensors), steps 1-5 of a whole chunk are one call
+into the source, with the references sampled for the chunk beforehand; the
+trajectory is the per-period path's (tests/loop/test_compiled.py).
+``compiled=False`` keeps the per-period path; ``meta["compiled_law"]`` says
+which ran.
+
 A stop request (:meth:`LoopRunner.request_stop`, e.g. Ctrl-C in ``ratetable
 run``) ends the run at the end of the current period, ``interrupted``, with
 everything recorded so far; an error in a period ends it ``failed`` with
@@ -62,10 +72,13 @@ class LoopRunner:
     estimator : optional rate estimator feeding ``frame["w_est"]``
         (its ``reset()``, if any, is called at the start of every run).
     progress : optional callable ``(k, n)`` called every 1000 periods.
+    compiled : run a built-in law inside the source's compiled period loop where it applies (default);
+        False: always the per-period path.
     """
 
     def __init__(self, source: TableSource, controller: Controller, *, rate: float | None = None,
-                 estimator: Estimator | None = None, progress: Callable[[int, int], None] | None = None):
+                 estimator: Estimator | None = None, progress: Callable[[int, int], None] | None = None,
+                 compiled: bool = True):
         dt = float(controller.dt)
         if not (dt > 0 and math.isfinite(dt)):
             raise ConfigError(f"controller period dt must be a positive number of seconds, got {controller.dt!r}")
@@ -78,6 +91,9 @@ class LoopRunner:
         self.dt = dt
         self.source, self.controller = source, controller
         self.estimator, self.progress = estimator, progress
+        self.compiled = bool(compiled)
+        #: why the last run did not use the compiled period loop ("" when it did)
+        self.compiled_reason = ""
 
     # -----------------------------------------------------------------------------------
     def request_stop(self) -> None:
@@ -124,6 +140,7 @@ class LoopRunner:
         self._stop = [False]
         self._w_held = [math.nan]
         src.activate()
+        law = self._compiled_law()
         k, state, error = 0, "complete", None
         wall0 = time.perf_counter()
         try:
@@ -132,7 +149,10 @@ class LoopRunner:
                 block = FrameBlock(src.channels, m, k0=k)
                 w_ref, v_cmd = np.full(m, np.nan), np.zeros(m)
                 w_est = np.full(m, np.nan) if has_est else None
-                done, error = self._periods(m, block, w_ref, v_cmd, w_est, k, n)
+                if law is not None:
+                    done, error = self._periods_compiled(law, m, block, w_ref, v_cmd, k, n)
+                else:
+                    done, error = self._periods(m, block, w_ref, v_cmd, w_est, k, n)
                 stopped = self._stop[0] and done < m
                 cols = [block.data[:done, j] for j in range(block.data.shape[1])] + [w_ref[:done], v_cmd[:done]]
                 if has_est:
@@ -158,7 +178,8 @@ class LoopRunner:
             sim = k * dt
             meta = {"source": src.kind, "rate_hz": 1.0 / dt, "n_steps": k, "planned_steps": n, "duration_s": sim,
                     "wall_s": wall, "steps_per_s": k / wall if wall > 0 else math.nan,
-                    "real_time_factor": sim / wall if wall > 0 else math.nan, "state": state}
+                    "real_time_factor": sim / wall if wall > 0 else math.nan, "state": state,
+                    "compiled_law": law is not None}
             meta.update({kk: v for kk, v in info.items() if kk not in ("kind", "state", "channels")})
             if error is not None and state == "failed":
                 meta["error"] = f"{type(error).__name__}: {error}"
@@ -169,6 +190,49 @@ class LoopRunner:
         if error is not None and not isinstance(error, KeyboardInterrupt):
             raise error
         return sink.result()
+
+    def _compiled_law(self):
+        """The source's runner of the controller's law in its compiled loop, or None (reason kept)."""
+        from ratetable.loop.compiled import compiled_law
+
+        if not self.compiled:
+            self.compiled_reason = "compiled = False"
+            return None
+        if self.estimator is not None:
+            self.compiled_reason = "an estimator runs in the loop"
+            return None
+        spec, why = compiled_law(self.controller)
+        accept = getattr(self.source, "compiled_law", None)
+        if spec is not None and accept is None:
+            why = f"the {self.source.kind} source has no compiled period loop"
+        elif spec is not None:
+            law = accept(spec)
+            if not isinstance(law, str):
+                self.compiled_reason = ""
+                return law
+            why = law
+        self.compiled_reason = why
+        return None
+
+    def _periods_compiled(self, law, m, block, w_ref, v_cmd, k0, n):
+        """Periods ``k0 .. k0 + m - 1`` in the source's compiled loop (returns as :meth:`_periods`)."""
+        i = 0
+        try:
+            t = np.arange(k0, k0 + m) * self.dt  # t_k = k dt, as the source's frame times
+            refs = [np.ascontiguousarray(a, dtype=float) for a in law.spec.references(t)]
+            while i < m:
+                if self._stop[0]:
+                    return i, None
+                done, exc = law.periods(block, i, m - i, *refs, w_ref, v_cmd)
+                if self.progress is not None:
+                    for kk in range(-(-(k0 + i) // 1000) * 1000, k0 + i + done, 1000):
+                        self.progress(kk, n)
+                i += done
+                if exc is not None:
+                    return i, exc
+        except BaseException as exc:  # noqa: BLE001 - handed back: the runner keeps the frames before it
+            return i, exc
+        return m, None
 
     def _chunk_events(self, sink, block, done, v_cmd) -> None:
         """Events of a chunk, found vectorised after it: the command at the controller's clamp, and what

@@ -86,6 +86,18 @@ class SegmentSchedule:
         # w = w0 + (w1 - w0) (t - t0) / (t1 - t0)
         return w0 + (w1 - w0) * (t - t0) / (t1 - t0)
 
+    def rates(self, t: np.ndarray) -> np.ndarray:
+        """``w_ref`` at each of the times ``t`` [s]: :meth:`__call__` vectorised, value for value."""
+        t = np.asarray(t, dtype=float)
+        T, W = np.asarray(self._t), np.asarray(self._w)
+        j = np.searchsorted(T, t, side="right")  # bisect_right
+        out = np.where(j >= len(T), W[-1], W[0])
+        mid = (j > 0) & (j < len(T))
+        jm = j[mid]
+        t0, t1, w0, w1 = T[jm - 1], T[jm], W[jm - 1], W[jm]
+        out[mid] = w0 + (w1 - w0) * (t[mid] - t0) / (t1 - t0)
+        return out
+
     def segment_index(self, t: np.ndarray) -> np.ndarray:
         """Index of the segment containing each time (times past the end: last)."""
         idx = np.searchsorted(np.asarray(self.starts), np.asarray(t), side="right") - 1
@@ -178,6 +190,30 @@ class ProfileReference:
             a = (1 - s) * al[j] + s * al[j + 1]
             w = self._hermite(t, t0, t1, wl[j], wl[j + 1], al[j], al[j + 1])
         return phi, w, a, (1 - s) * vl[j] + s * vl[j + 1]
+
+    def samples(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`sample` at each of the times ``t`` [s], vectorised (the same expressions elementwise)."""
+        t = np.asarray(t, dtype=float)
+        tl, wl, pl, vl, al = self.t, self.w_ref, self.phi_ref, self.v_ff, self.a_ref
+        n = len(tl)
+        j = np.searchsorted(tl, t, side="right") - 1
+        before, after = j < 0, (j >= n - 1) & (t > tl[-1])
+        jj = np.clip(j, 0, n - 2)  # t at the last node: the end of the last interval
+        t0, t1 = tl[jj], tl[jj + 1]
+        s = (t - t0) / (t1 - t0)
+        phi = self._hermite(t, t0, t1, pl[jj], pl[jj + 1], wl[jj], wl[jj + 1])
+        if al is None:
+            a = (wl[jj + 1] - wl[jj]) / (t1 - t0)
+            w = (1 - s) * wl[jj] + s * wl[jj + 1]
+        else:
+            a = (1 - s) * al[jj] + s * al[jj + 1]
+            w = self._hermite(t, t0, t1, wl[jj], wl[jj + 1], al[jj], al[jj + 1])
+        v = (1 - s) * vl[jj] + s * vl[jj + 1]
+        phi = np.where(before, pl[0] + wl[0] * (t - tl[0]), np.where(after, pl[-1] + wl[-1] * (t - tl[-1]), phi))
+        w = np.where(before, wl[0], np.where(after, wl[-1], w))
+        a = np.where(before, al[0] if al is not None else 0.0, np.where(after, 0.0, a))
+        v = np.where(before, vl[0], np.where(after, vl[-1], v))
+        return phi, w, a, v
 
     def __call__(self, t: float) -> float:
         """Reference rate w_ref(t) [rad/s]."""

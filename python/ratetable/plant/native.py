@@ -8,9 +8,13 @@ through the pointers FMPy loaded, so Python pays one ctypes call per period
 for the integration and one for the sample (noise inputs in, outputs out).
 The plant is still the FMU binary.
 
+``law.c``, compiled after ``rk4.c`` into the same library, runs the built-in
+control laws inside a chunk of periods (:func:`rt_loop`, :class:`RtLaw`; used by
+:mod:`ratetable.loop.compiled` through the table source): one call per chunk.
+
 The shared library is built and cached by :mod:`ratetable._native`
 (``$XDG_CACHE_HOME/ratetable/native/<hash>/``, keyed by the SHA-256 of
-``rk4.c`` and the compiler flags).
+``rk4.c`` + ``law.c`` and the compiler flags).
 """
 
 from __future__ import annotations
@@ -22,7 +26,7 @@ from importlib import resources
 from ratetable._native import build_shared_library, cache_dir
 from ratetable.errors import FmuError, SimulationError
 
-__all__ = ["RtContext", "RT_MAXX", "RT_MAXV", "RT_STEP_EVENT", "load_library", "cache_dir", "FAIL_FUNCTIONS"]
+__all__ = ["RtContext", "RtLaw", "LAW_KINDS", "RT_MAXX", "RT_MAXV", "RT_STEP_EVENT", "load_library", "cache_dir", "FAIL_FUNCTIONS"]
 
 #: Capacities of the fixed arrays in ``rt_ctx`` (must match rk4.c).
 RT_MAXX = 16
@@ -42,7 +46,12 @@ FAIL_FUNCTIONS = {
 #: Return code of rt_rk4/rt_advance after a substep at which the FMU asked for event mode (not an error).
 RT_STEP_EVENT = 100
 
-_CFLAGS = ("-O2", "-shared", "-fPIC", "-std=c99")
+# no FMA contraction: the compiled laws must round as Python's floats do
+_CFLAGS = ("-O2", "-shared", "-fPIC", "-std=c99", "-ffp-contract=off")
+
+#: ``rt_law.kind`` codes of law.c: (controller kind, mode) -> code.
+LAW_KINDS = {("pi", "rate"): 1, ("pi", "position"): 2, ("pid", "rate"): 3, ("pid", "position"): 4,
+             ("lqr", "rate"): 5, ("lqr", "position"): 6}
 
 
 class RtContext(ctypes.Structure):
@@ -83,10 +92,21 @@ class RtContext(ctypes.Structure):
         return FmuError(f"{fn} failed with status {self.fail_status} at t = {self.t:.9g} s{where}")
 
 
+class RtLaw(ctypes.Structure):
+    """ctypes mirror of ``rt_law`` in law.c: a built-in law's parameters and state (field order must match)."""
+
+    _fields_ = [(n, ctypes.c_int64) for n in ("kind", "col_y", "col_phi", "col_i", "has_ff", "has_phi_ref")] + \
+        [(n, ctypes.c_double) for n in ("dt", "kp", "ki", "kd", "t_filter", "d_weight", "v_limit", "t_track",
+                                        "k_w", "k_i", "k_z", "k_phi", "integral", "z", "d", "u_prev", "phi_off",
+                                        "phi_sum", "w_ref", "phi_ref")] + \
+        [(n, ctypes.c_int64) for n in ("has_u_prev", "has_phi_off", "saturated")]
+
+
 @functools.lru_cache(maxsize=1)
 def load_library() -> ctypes.CDLL:
     """The compiled helper (built on first use), with argument types declared."""
-    src = resources.files("ratetable.plant").joinpath("rk4.c").read_bytes()
+    here = resources.files("ratetable.plant")
+    src = here.joinpath("rk4.c").read_bytes() + b"\n" + here.joinpath("law.c").read_bytes()
     so = build_shared_library(src, "rk4.c", "librt_rk4.so", _CFLAGS, what="the RK4 helper", error=FmuError)
     lib = ctypes.CDLL(str(so))
     ctx_p = ctypes.POINTER(RtContext)
@@ -96,4 +116,9 @@ def load_library() -> ctypes.CDLL:
     lib.rt_sample.restype = ctypes.c_int
     lib.rt_advance.argtypes = [ctx_p, ctypes.c_void_p, ctypes.c_double, ctypes.c_int64]
     lib.rt_advance.restype = ctypes.c_int
+    ptr = ctypes.c_void_p
+    lib.rt_loop.argtypes = [ctx_p, ctypes.POINTER(RtLaw), ptr, ptr, ctypes.c_int64, ctypes.c_int64, ctypes.c_int64,
+                            ctypes.c_int64, ctypes.c_int64, ctypes.c_double, ctypes.c_int64, ptr, ptr, ptr, ptr, ptr,
+                            ctypes.POINTER(ctypes.c_int64)]
+    lib.rt_loop.restype = ctypes.c_int
     return lib

@@ -438,6 +438,14 @@ class FmuTable(TableSource):
                 raise self._ctx.error(f" (period {k})")
         self._k = k + 1
 
+    def compiled_law(self, spec):
+        """Run the built-in law ``spec`` (:class:`ratetable.loop.compiled.LawSpec`) inside the C period loop:
+        a :class:`~ratetable.source.fmu_law.NativeLaw` (``periods(...)`` runs a chunk in one call), or a
+        string saying why this run cannot (the per-period path then runs).  Call after :meth:`open`."""
+        from ratetable.source.fmu_law import native_law
+
+        return native_law(self, spec)
+
     def _stop(self) -> None:
         p = self.plant
         t = self._k * self.dt

@@ -1,0 +1,154 @@
+/* The built-in control laws inside the period loop, in C (compiled after rk4.c, in the same library).
+ *
+ * Part of ratetable (ratetable.plant.native, ratetable.loop.compiled).  rt_loop runs a whole chunk of
+ * control periods in one call: per period it samples the outputs (rt_sample, the noise inputs read from
+ * the frame row), computes the law on the row's measurements, holds the command and integrates to the
+ * next period (rt_advance), and writes the command and the reference into the chunk's arrays.  The
+ * references (w_ref, the profile's phi_ref, the feed-forward v_ff) are sampled per chunk in Python.
+ *
+ * Each law is the Python controller's update, operation for operation and in the same order (IEEE
+ * double, no contraction: compiled with -ffp-contract=off), so both give the same trajectory:
+ *   RT_LAW_PI          ratetable.loop.PIRateController (and control.ModelPIController without model ff)
+ *   RT_LAW_PI_POS      ratetable.control.PositionPIController
+ *   RT_LAW_PID(_POS)   ratetable.control.PIDController, rate (position) mode
+ *   RT_LAW_LQR(_POS)   ratetable.control.LQRController, rate (position) mode, feed-forward "none"
+ * A change to one of those update()s must be made here too (tests/loop/test_compiled.py compares them).
+ */
+
+enum { RT_LAW_PI = 1, RT_LAW_PI_POS = 2, RT_LAW_PID = 3, RT_LAW_PID_POS = 4, RT_LAW_LQR = 5, RT_LAW_LQR_POS = 6 };
+
+/* Mirrored field by field by ratetable.plant.native.RtLaw. */
+typedef struct {
+  int64_t kind;
+  int64_t col_y;       /* frame column of the rate feedback */
+  int64_t col_phi;     /* of the angle feedback (synchronised laws) */
+  int64_t col_i;       /* of the motor current (LQR) */
+  int64_t has_ff;      /* PI: add v_ff (the Python controller has a feed-forward) */
+  int64_t has_phi_ref; /* the reference gives phi_ref (else the running sum of dt w_ref) */
+  double dt, kp, ki, kd, t_filter, d_weight, v_limit, t_track, k_w, k_i, k_z, k_phi;
+  /* state, as the Python controller's attributes */
+  double integral, z, d, u_prev, phi_off, phi_sum, w_ref, phi_ref;
+  int64_t has_u_prev, has_phi_off, saturated;
+} rt_law;
+
+static double rt_clip(rt_law *L, double v_star) {
+  /* v = min(max(v*, -v_limit), v_limit), Python's min/max (a NaN passes through) */
+  double v = v_star;
+  if (-L->v_limit > v) v = -L->v_limit;
+  if (L->v_limit < v) v = L->v_limit;
+  L->saturated = v != v_star;
+  return v;
+}
+
+/* The synchronised laws' reference angle (control.controllers._Synchronised._reference). */
+static double rt_phi_ref(rt_law *L, double w_r, double phi_r, double phi_m) {
+  const double base = L->has_phi_ref ? phi_r : L->phi_sum;
+  if (!L->has_phi_off) {
+    L->phi_off = phi_m - base;
+    L->has_phi_off = 1;
+  }
+  L->phi_ref = base + L->phi_off;
+  if (!L->has_phi_ref) L->phi_sum += L->dt * w_r;  /* phi_ref+ = phi_ref + dt w_ref */
+  return L->phi_ref;
+}
+
+/* The command of one period from the row's measurements. */
+static double rt_law_update(rt_law *L, const double *row, double w_r, double phi_r, double v_ff) {
+  const double y = row[L->col_y];
+  double v_star, v, e;
+  L->w_ref = w_r;
+  if (L->kind == RT_LAW_PI) {
+    e = w_r - y;
+    v_star = L->kp * e + L->integral;
+    if (L->has_ff) v_star += v_ff;
+    v = rt_clip(L, v_star);
+    /* I += dt (ki e + (v - v*) / t_track) */
+    L->integral += L->dt * (L->ki * e + (v - v_star) / L->t_track);
+    return v;
+  }
+  const double phi_m = row[L->col_phi];
+  const double phi_ref = rt_phi_ref(L, w_r, phi_r, phi_m);
+  if (L->kind == RT_LAW_PI_POS) {
+    v_star = v_ff + L->kp * (w_r - y) + L->ki * (phi_ref - phi_m);
+    v = rt_clip(L, v_star);
+    L->phi_off += L->dt * (v - v_star) / (L->ki * L->t_track);
+    return v;
+  }
+  if (L->kind == RT_LAW_PID || L->kind == RT_LAW_PID_POS) {
+    const double u = y - L->d_weight * w_r;
+    if (!L->has_u_prev) {
+      L->u_prev = u;
+      L->has_u_prev = 1;
+    }
+    /* d = (tf d + u - u_prev) / (tf + dt) */
+    L->d = (L->t_filter * L->d + u - L->u_prev) / (L->t_filter + L->dt);
+    L->u_prev = u;
+    e = w_r - y;
+    v_star = v_ff + L->kp * e - L->kd * L->d;
+    if (L->kind == RT_LAW_PID)
+      v_star += L->integral;
+    else
+      v_star += L->ki * (phi_ref - phi_m);
+    v = rt_clip(L, v_star);
+    if (L->kind == RT_LAW_PID)
+      L->integral += L->dt * (L->ki * e + (v - v_star) / L->t_track);
+    else
+      L->phi_off += L->dt * (v - v_star) / (L->ki * L->t_track);
+    return v;
+  }
+  /* LQR, i_ff = 0: v* = v_ff - k_w e_w - k_i e_i - k_z z [- k_phi e_phi] */
+  const double e_w = y - w_r;
+  const double e_i = row[L->col_i] - 0.0;
+  v_star = v_ff - L->k_w * e_w - L->k_i * e_i - L->k_z * L->z;
+  if (L->kind == RT_LAW_LQR_POS) {
+    e = phi_m - phi_ref;
+    v_star -= L->k_phi * e;
+  } else {
+    e = e_w;
+  }
+  v = rt_clip(L, v_star);
+  if (L->kind == RT_LAW_LQR_POS && L->k_phi != 0.0) {
+    L->phi_off += L->dt * (v - v_star) / (L->k_phi * L->t_track);
+    L->z += L->dt * e;
+  } else {
+    /* z+ = z + dt e - dt (v - v*) / (k_z t_track) */
+    L->z += L->dt * e - L->dt * (v - v_star) / (L->k_z * L->t_track);
+  }
+  return v;
+}
+
+/* Periods k0 .. k0 + m - 1 of a chunk: row i of the frame block (stride doubles apart) gets the
+ * outputs of sample k0 + i (noise read from its columns col_noise..), the command is held with the
+ * disturbance of column col_tau (< 0: none) in hold[0], hold[1]; w_ref_out, v_out get the period's
+ * reference and command.  Returns 0, or the rt_sample/rt_advance code that ended the chunk, with *done
+ * the rows complete: on RT_STEP_EVENT the period that raised it is complete (the rest of its step is
+ * Python's), on an error the failing period is not. */
+int rt_loop(rt_ctx *c, rt_law *L, double *hold, double *base, int64_t stride, int64_t col_noise, int64_t col_tau,
+            int64_t k0, int64_t m, double dt, int64_t nsub, const double *w_r, const double *phi_r,
+            const double *v_ff, double *w_ref_out, double *v_out, int64_t *done) {
+  int64_t i;
+  int rc;
+  for (i = 0; i < m; ++i) {
+    double *row = base + i * stride;
+    if ((rc = rt_sample(c, row + col_noise, row + 1))) {
+      *done = i;
+      return rc;
+    }
+    const double v = rt_law_update(L, row, w_r[i], phi_r[i], v_ff[i]);
+    hold[0] = v;
+    if (col_tau >= 0) hold[1] = row[col_tau];
+    rc = rt_advance(c, hold, (double)(k0 + i + 1) * dt, nsub);
+    if (rc && rc != RT_STEP_EVENT) {
+      *done = i;
+      return rc;
+    }
+    v_out[i] = v;
+    w_ref_out[i] = L->w_ref;
+    if (rc) {
+      *done = i + 1;
+      return rc;
+    }
+  }
+  *done = m;
+  return 0;
+}
