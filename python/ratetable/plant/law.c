@@ -15,6 +15,8 @@
  * A change to one of those update()s must be made here too (tests/loop/test_compiled.py compares them).
  */
 
+#include <math.h>
+
 enum { RT_LAW_PI = 1, RT_LAW_PI_POS = 2, RT_LAW_PID = 3, RT_LAW_PID_POS = 4, RT_LAW_LQR = 5, RT_LAW_LQR_POS = 6 };
 
 /* Mirrored field by field by ratetable.plant.native.RtLaw. */
@@ -30,6 +32,56 @@ typedef struct {
   double integral, z, d, u_prev, phi_off, phi_sum, w_ref, phi_ref;
   int64_t has_u_prev, has_phi_off, saturated;
 } rt_law;
+
+#define RT_MAXSEC 16
+#define RT_MAXHARM 8
+
+/* The encoder noise input of a sample from the true angle (ratetable.source.noise.SensorNoise.sample:
+ * its law index, then n_enc = Q(phi + dA0(phi) + e_i[k]) - (phi + dA0(phi)), Python's float operations).
+ * Mirrored by ratetable.plant.native.RtEncoder. */
+typedef struct {
+  int64_t n_sec;
+  double lo[RT_MAXSEC], hi[RT_MAXSEC];  /* sectors of the angular law, in order (law index 1..n_sec) */
+  int64_t n_harm;
+  double A[RT_MAXHARM], B[RT_MAXHARM];  /* dA0 = sum A_k cos(k phi) + B_k sin(k phi) */
+  double q;                             /* quantum [rad]; <= 0: not quantised */
+  int64_t ix;                           /* state index of the true angle */
+  int64_t col;                          /* frame column of n_enc */
+  const double *e;                      /* unquantised errors e_i of the chunk's rows: e[i * e_stride + row] */
+  int64_t e_stride;
+} rt_enc;
+
+static double rt_pymod(double x, double m) { /* Python's float x % m */
+  double r = fmod(x, m);
+  if (r != 0.0) {
+    if ((m < 0) != (r < 0)) r += m;
+  } else {
+    r = copysign(0.0, m);
+  }
+  return r;
+}
+
+static double rt_n_enc(const rt_enc *E, double phi, int64_t row) {
+  const double p = rt_pymod(phi, 2.0 * 3.141592653589793);
+  int64_t i, law = 0;
+  for (i = 0; i < E->n_sec; ++i) {
+    const double lo = E->lo[i], hi = E->hi[i];
+    if ((lo <= hi) ? (lo <= p && p < hi) : (p >= lo || p < hi)) {
+      law = i + 1;
+      break;
+    }
+  }
+  const double e = E->e[law * E->e_stride + row];
+  if (!(E->q > 0.0)) return e;
+  double c = E->A[0] * cos(phi), s = E->B[0] * sin(phi);
+  for (i = 1; i < E->n_harm; ++i) {
+    c += E->A[i] * cos((double)(i + 1) * phi);
+    s += E->B[i] * sin((double)(i + 1) * phi);
+  }
+  const double tr = phi + (c + s);
+  /* Q(x) = q round(x / q), half to even (rint in the default rounding mode) */
+  return E->q * rint((tr + e) / E->q) - tr;
+}
 
 static double rt_clip(rt_law *L, double v_star) {
   /* v = min(max(v*, -v_limit), v_limit), Python's min/max (a NaN passes through) */
@@ -120,16 +172,17 @@ static double rt_law_update(rt_law *L, const double *row, double w_r, double phi
 /* Periods k0 .. k0 + m - 1 of a chunk: row i of the frame block (stride doubles apart) gets the
  * outputs of sample k0 + i (noise read from its columns col_noise..), the command is held with the
  * disturbance of column col_tau (< 0: none) in hold[0], hold[1]; w_ref_out, v_out get the period's
- * reference and command.  Returns 0, or the rt_sample/rt_advance code that ended the chunk, with *done
+ * reference and command; enc (NULL: none) writes each row's encoder noise from the true angle first.  Returns 0, or the rt_sample/rt_advance code that ended the chunk, with *done
  * the rows complete: on RT_STEP_EVENT the period that raised it is complete (the rest of its step is
  * Python's), on an error the failing period is not. */
-int rt_loop(rt_ctx *c, rt_law *L, double *hold, double *base, int64_t stride, int64_t col_noise, int64_t col_tau,
+int rt_loop(rt_ctx *c, rt_law *L, const rt_enc *enc, double *hold, double *base, int64_t stride, int64_t col_noise, int64_t col_tau,
             int64_t k0, int64_t m, double dt, int64_t nsub, const double *w_r, const double *phi_r,
             const double *v_ff, double *w_ref_out, double *v_out, int64_t *done) {
   int64_t i;
   int rc;
   for (i = 0; i < m; ++i) {
     double *row = base + i * stride;
+    if (enc) row[enc->col] = rt_n_enc(enc, c->x[enc->ix], i);
     if ((rc = rt_sample(c, row + col_noise, row + 1))) {
       *done = i;
       return rc;

@@ -26,7 +26,7 @@ from importlib import resources
 from ratetable._native import build_shared_library, cache_dir
 from ratetable.errors import FmuError, SimulationError
 
-__all__ = ["RtContext", "RtLaw", "LAW_KINDS", "RT_MAXX", "RT_MAXV", "RT_STEP_EVENT", "load_library", "cache_dir", "FAIL_FUNCTIONS"]
+__all__ = ["RtContext", "RtLaw", "RtEncoder", "RT_MAXSEC", "RT_MAXHARM", "LAW_KINDS", "RT_MAXX", "RT_MAXV", "RT_STEP_EVENT", "load_library", "cache_dir", "FAIL_FUNCTIONS"]
 
 #: Capacities of the fixed arrays in ``rt_ctx`` (must match rk4.c).
 RT_MAXX = 16
@@ -102,12 +102,25 @@ class RtLaw(ctypes.Structure):
         [(n, ctypes.c_int64) for n in ("has_u_prev", "has_phi_off", "saturated")]
 
 
+#: Capacities of ``rt_enc`` in law.c (sectors of the encoder's angular law, dA0 harmonics).
+RT_MAXSEC, RT_MAXHARM = 16, 8
+
+
+class RtEncoder(ctypes.Structure):
+    """ctypes mirror of ``rt_enc`` in law.c: the encoder noise from the true angle (field order must match)."""
+
+    _fields_ = [("n_sec", ctypes.c_int64), ("lo", ctypes.c_double * RT_MAXSEC), ("hi", ctypes.c_double * RT_MAXSEC),
+                ("n_harm", ctypes.c_int64), ("A", ctypes.c_double * RT_MAXHARM), ("B", ctypes.c_double * RT_MAXHARM),
+                ("q", ctypes.c_double), ("ix", ctypes.c_int64), ("col", ctypes.c_int64), ("e", ctypes.c_void_p),
+                ("e_stride", ctypes.c_int64)]
+
+
 @functools.lru_cache(maxsize=1)
 def load_library() -> ctypes.CDLL:
     """The compiled helper (built on first use), with argument types declared."""
     here = resources.files("ratetable.plant")
     src = here.joinpath("rk4.c").read_bytes() + b"\n" + here.joinpath("law.c").read_bytes()
-    so = build_shared_library(src, "rk4.c", "librt_rk4.so", _CFLAGS, what="the RK4 helper", error=FmuError)
+    so = build_shared_library(src, "rk4.c", "librt_rk4.so", _CFLAGS, ("-lm",), what="the RK4 helper", error=FmuError)
     lib = ctypes.CDLL(str(so))
     ctx_p = ctypes.POINTER(RtContext)
     lib.rt_rk4.argtypes = [ctx_p, ctypes.c_double, ctypes.c_int64]
@@ -117,7 +130,7 @@ def load_library() -> ctypes.CDLL:
     lib.rt_advance.argtypes = [ctx_p, ctypes.c_void_p, ctypes.c_double, ctypes.c_int64]
     lib.rt_advance.restype = ctypes.c_int
     ptr = ctypes.c_void_p
-    lib.rt_loop.argtypes = [ctx_p, ctypes.POINTER(RtLaw), ptr, ptr, ctypes.c_int64, ctypes.c_int64, ctypes.c_int64,
+    lib.rt_loop.argtypes = [ctx_p, ctypes.POINTER(RtLaw), ptr, ptr, ptr, ctypes.c_int64, ctypes.c_int64, ctypes.c_int64,
                             ctypes.c_int64, ctypes.c_int64, ctypes.c_double, ctypes.c_int64, ptr, ptr, ptr, ptr, ptr,
                             ctypes.POINTER(ctypes.c_int64)]
     lib.rt_loop.restype = ctypes.c_int

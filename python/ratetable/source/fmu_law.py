@@ -3,8 +3,14 @@
 :meth:`ratetable.source.fmu_table.FmuTable.compiled_law` turns a
 :class:`ratetable.loop.compiled.LawSpec` into a :class:`NativeLaw` when the
 run's frames are the C helper's alone: the C RK4 backend, FMU-side sensors
-(or none) whose noise does not depend on the motion, no sensors computed in
-Python, and every channel the law reads an FMU output.  Then
+(or none), no sensors computed in Python, and every channel the law reads an
+FMU output.  The sensor noise is a block source (written into the frame block
+when it is bound), or :class:`ratetable.source.noise.SensorNoise`, whose
+encoder noise depends on the true angle: its motion-independent rows and the
+encoder's unquantised errors of every law index come per chunk
+(:meth:`~ratetable.source.noise.SensorNoise.rows`), and ``law.c`` computes
+``n_enc`` per period from the angle state as :meth:`~ratetable.source.noise.SensorNoise.sample`
+does (law index, ``dA0``, quantisation, Python's float operations).  Then
 :meth:`NativeLaw.periods` runs a chunk of periods in one call of ``rt_loop``
 (``plant/law.c``): per period the same ``rt_sample``, law and ``rt_advance``
 as the per-period path, the noise inputs read from the frame block (the
@@ -21,7 +27,7 @@ import ctypes
 import numpy as np
 
 from ratetable.errors import ConfigError
-from ratetable.plant.native import LAW_KINDS, RT_STEP_EVENT, RtLaw
+from ratetable.plant.native import LAW_KINDS, RT_MAXHARM, RT_MAXSEC, RT_STEP_EVENT, RtEncoder, RtLaw
 
 __all__ = ["NativeLaw", "native_law"]
 
@@ -30,8 +36,24 @@ def native_law(table, spec) -> "NativeLaw | str":
     """A :class:`NativeLaw` of ``spec`` on the opened ``table`` (an FmuTable), or why it cannot run one."""
     if not table.fast:
         return f"the solver is {table.plant.solver.name}, not the C RK4 helper"
+    enc = None
     if table._per_step:
-        return "the sensor noise depends on the true angle (drawn per period in Python)"
+        noise = table.noise
+        if not callable(getattr(noise, "rows", None)) or getattr(noise, "exact", False):
+            return f"the sensor noise ({type(noise).__name__}) is drawn per period in Python"
+        if type(table._iphi) is not int:
+            return "the true angle is no single state of the FMU (the encoder noise needs it)"
+        model = noise.encoder_model()
+        if len(model["sectors"]) > RT_MAXSEC or len(model["A"]) > RT_MAXHARM or len(model["B"]) != len(model["A"]):
+            return f"the encoder model has more than {RT_MAXSEC} sectors or {RT_MAXHARM} harmonics"
+        enc = RtEncoder()
+        enc.n_sec = len(model["sectors"])
+        for i, (lo, hi) in enumerate(model["sectors"]):
+            enc.lo[i], enc.hi[i] = float(lo), float(hi)
+        enc.n_harm = len(model["A"])
+        for i, (a, b) in enumerate(zip(model["A"], model["B"])):
+            enc.A[i], enc.B[i] = float(a), float(b)
+        enc.q, enc.ix, enc.col = float(model["q"]), table._iphi, table._col_noise
     if table.extra is not None:
         return "sensors computed by the Python sensor model are in the frame"
     names = table.names()
@@ -43,15 +65,17 @@ def native_law(table, spec) -> "NativeLaw | str":
         cols[ch] = j
     if (spec.kind, spec.mode) not in LAW_KINDS:
         return f"no compiled law {spec.kind!r} / {spec.mode!r}"
-    return NativeLaw(table, spec, cols)
+    return NativeLaw(table, spec, cols, enc)
 
 
 class NativeLaw:
     """``spec`` run by ``rt_loop`` on ``table`` (see module docstring); its state lives in C during the run and
     is written back into the Python controller after every call."""
 
-    def __init__(self, table, spec, cols: dict) -> None:
+    def __init__(self, table, spec, cols: dict, enc=None) -> None:
         self.table, self.spec = table, spec
+        self._enc = enc  # RtEncoder: the encoder noise computed per period in C (a per-step noise source)
+        self._enc_ref = ctypes.byref(enc) if enc is not None else None
         L = self._law = RtLaw()
         L.kind = LAW_KINDS[(spec.kind, spec.mode)]
         L.col_y = cols[spec.feedback]
@@ -82,7 +106,13 @@ class NativeLaw:
         if block.k0 + i0 != k:
             return 0, ConfigError(f"row {i0} of a block starting at sample {block.k0} is not the next sample {k}")
         off = 8 * i0
-        rc = self._loop(t._cref, self._ref, t._hold_ptr, t._base + i0 * t._stride, t._stride // 8, t._col_noise,
+        if self._enc is not None:  # the motion-independent noise into the block, the encoder's e_i for C
+            noise, e = t.noise.rows(k, m)
+            j = t._col_noise
+            block.data[i0:i0 + m, j + 1:j + 4] = noise[:, 1:4]
+            self._e = np.ascontiguousarray(e)  # kept alive over the call
+            self._enc.e, self._enc.e_stride = self._e.ctypes.data, m
+        rc = self._loop(t._cref, self._ref, self._enc_ref, t._hold_ptr, t._base + i0 * t._stride, t._stride // 8, t._col_noise,
                         self._col_tau, k, m, t.dt, t._nsub, w_r.ctypes.data + off, phi_r.ctypes.data + off,
                         v_ff.ctypes.data + off, w_ref.ctypes.data + off, v_cmd.ctypes.data + off,
                         ctypes.byref(self._done))

@@ -145,6 +145,33 @@ class SensorNoise:
         # n_enc = Q(phi + dA0 + e) - (phi + dA0), Q rounding to the quantum (plain floats: fast)
         return encoder_noise(self._enc, phi, e)
 
+    def encoder_model(self) -> dict:
+        """What :meth:`sample` computes ``n_enc`` from, for a compiled loop doing the same per step
+        (:mod:`ratetable.source.fmu_law`): the angular law's sectors ``[(lo, hi), ...]`` (law index 1..),
+        the harmonics ``A``, ``B`` of dA0 and the quantum ``q`` [rad]."""
+        enc = self._enc
+        return {"sectors": list(self._sectors), "A": list(enc.harmonics_A), "B": list(enc.harmonics_B),
+                "q": self._q}
+
+    def rows(self, start: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """Samples ``start .. start + n - 1`` for a compiled loop: the noise inputs ``(n, 4)`` with ``n_enc``
+        NaN (it depends on the angle), and the unquantised encoder errors ``e_i`` of every law index ``i``,
+        shape ``(laws, n)`` (NaN for a law no angle selects) -- the values :meth:`sample` uses."""
+        out = np.full((n, 4), np.nan)
+        e = np.full((len(self._sectors) + 1, n), np.nan)
+        k = start
+        while k < start + n:
+            if not self._c0 <= k < self._c1:
+                self._chunk(k)
+            a, b = k - self._c0, min(self._c1, start + n) - self._c0
+            r = slice(k - start, k - start + b - a)
+            out[r, 1], out[r, 2], out[r, 3] = self._g[a:b], self._t[a:b], self._c[a:b]
+            for i, ei in enumerate(self._e):
+                if ei is not None:
+                    e[i, r] = ei[a:b]
+            k += b - a
+        return out, e
+
     def sample(self, k: int, phi: float):
         if self.exact:
             d = self.run.noise(k, phi)
