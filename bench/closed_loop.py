@@ -7,12 +7,17 @@ trajectory), reference: ramp 0 -> 1 deg/s in 1 s, then hold.
 Variants:
 
 * ``runner rk4-c``    — :class:`ratetable.loop.LoopRunner` on an :class:`~ratetable.source.fmu_table.FmuTable`,
-  RK4 in C (default);
+  RK4 in C, the per-period path (``compiled=False``: the PI in Python, one ``read``/``write`` per period);
+* ``runner rk4-c compiled PI`` — the same run with the runner's default ``compiled=True``: the PI inside
+  the C period loop, one call per chunk of 1000 periods (docs/closed_loop.md "Compiled built-in laws"),
+  sensors off (ideal) and on (real: the encoder's angle-dependent noise computed in C too); its ratio to
+  the plant alone is the figure of issue 20 (target >= 0.9);
 * ``runner rk4-py``   — the same RK4 in Python (each FMI call through ctypes);
 * ``runner cvode``    — the runner with CVODE re-initialised every period;
 * ``plant only`` — the C RK4 over each period from Python, one call per
-  period, constant input, no frames or controller: the limit of any loop on
-  this integrator; every loop is printed as a ratio to it;
+  period, constant input, no frames or controller: the limit of any per-period loop on
+  this integrator; every loop is printed as a ratio to it; ``plant only, one call`` is the same
+  integration in one C call for the whole horizon (no ctypes call per period: the compiled loop's limit);
 * ``rk4-c + fused ml|pm (ideal|real)`` — rk4-c with the fusion block in the loop
   (:class:`ratetable.fusion.online.FusedRateEstimator`, default grades, its
   hot path) and the PI on its ``w_est``, sensors without noise (ideal) and
@@ -75,7 +80,7 @@ def reference_w():
     return SegmentSchedule([Segment("ramp", 1.0, 1.0 * DEG), Segment("hold", DURATION, 1.0 * DEG)])
 
 
-def run_ours(fmu, solver, backend="c", fused=None, real=False, fast=True):
+def run_ours(fmu, solver, backend="c", fused=None, real=False, fast=True, compiled=False):
     from ratetable.sensors import SensorSuite
     from ratetable.source.noise import SensorNoise
 
@@ -89,10 +94,28 @@ def run_ours(fmu, solver, backend="c", fused=None, real=False, fast=True):
     with FmuTable(Plant(fmu, solver=solver, backend=backend), noise=noise) as table:
         ctrl = PIRateController(reference_w(), DT, kp=KP, ki=KI, v_limit=VLIM, t_track=TTRACK,
                                 feedback="w" if est is None else "w_est")
-        rec = LoopRunner(table, ctrl, rate=RATE, estimator=est).run(DURATION)
+        rec = LoopRunner(table, ctrl, rate=RATE, estimator=est, compiled=compiled).run(DURATION)
+        if rec.meta["compiled_law"] != compiled:
+            raise RuntimeError(f"compiled = {compiled} asked, compiled_law = {rec.meta['compiled_law']} ran")
         params = table.plant.parameters
     x = np.array(list(rec.final_state.values()))
     return rec.meta["wall_s"], x, params
+
+
+def run_plant_only_one_call(fmu, v=1.0):
+    """The plant alone in one C call for the whole horizon (``rt_rk4`` over N periods' substeps)."""
+    with FmuTable(Plant(fmu, solver="rk4", backend="c")) as table:
+        table.open(DT, N)
+        table.activate()
+        table._hold[0] = v
+        lib, cref = table.plant.solver.lib, table._cref
+        t0 = time.perf_counter()
+        if lib.rt_advance(cref, table._hold_ptr, DURATION, N * table._nsub):
+            raise RuntimeError("rt_advance failed")
+        wall = time.perf_counter() - t0
+        table._k = N
+        table.stop()
+    return wall
 
 
 def run_plant_only(fmu, v=1.0):
@@ -171,14 +194,22 @@ def main(argv=None) -> int:
     print(f"closed loop: {DURATION:g} s at {RATE:g} Hz, PI (kp={KP}, ki={KI}), ramp to 1 deg/s; FMU {fmu}")
     rows = []
     run_ours(fmu, "rk4", "c")  # warm-up (helper compile, caches)
+    run_ours(fmu, "rk4", "c", compiled=True)
     # best of `repeat` (timeit's rule: the minimum is the run least disturbed by other jobs);
     # the two compared for the ratio are repeated and interleaved, the secondary variants run once
     best: dict[str, tuple[float, np.ndarray]] = {}
     fmpy_label = f"fmpy simulate_fmu (rtol {args.fmpy_rtol:g})"
-    plant_only = math.inf
+    plant_only = plant_one = math.inf
     fused_best: dict[str, tuple[float, np.ndarray]] = {}
     for _ in range(args.repeat):
         plant_only = min(plant_only, run_plant_only(fmu))
+        plant_one = min(plant_one, run_plant_only_one_call(fmu))
+        # the compiled PI, interleaved with the plant alone (its ratio is the figure)
+        for real in (False, True):
+            label = "runner rk4-c compiled PI" + (" (real sensors)" if real else "")
+            wall, x, _ = run_ours(fmu, "rk4", "c", real=real, compiled=True)
+            if wall < best.get(label, (math.inf,))[0]:
+                best[label] = (wall, x)
         wall, x, params = run_ours(fmu, "rk4", "c")
         if wall < best.get("runner rk4-c", (math.inf,))[0]:
             best["runner rk4-c"] = (wall, x)
@@ -203,6 +234,8 @@ def main(argv=None) -> int:
             best[fmpy_label] = (wall, x)
     rows.append(("runner rk4-c", *best["runner rk4-c"]))
     rows.append(("runner rk4-c (real sensors)", *best["runner rk4-c (real sensors)"]))
+    rows.append(("runner rk4-c compiled PI", *best["runner rk4-c compiled PI"]))
+    rows.append(("runner rk4-c compiled PI (real sensors)", *best["runner rk4-c compiled PI (real sensors)"]))
     for label, solver, backend in (("runner rk4-py", "rk4", "python"), ("runner cvode", "cvode", "c")):
         wall, x, _ = run_ours(fmu, solver, backend)
         rows.append((label, wall, x))
@@ -226,7 +259,8 @@ def main(argv=None) -> int:
     with open("/proc/loadavg") as f:
         load = " ".join(f.read().split()[:3])
     print(f"plant only (C RK4, one call per period, no loop): {N / plant_only:,.0f} steps/s = "
-          f"{DURATION / plant_only:.1f}x real time (best of {args.repeat})\n")
+          f"{DURATION / plant_only:.1f}x real time (best of {args.repeat}); in one C call for the horizon: "
+          f"{N / plant_one:,.0f} steps/s = {DURATION / plant_one:.1f}x real time\n")
     print(f"{'variant':<36} {'steps/s':>9} {'x rt':>7} {'/plant':>7} {'/plain':>7} {'/same':>7} {'/fmpy':>7}   "
           f"final-state error vs reference")
     for label, wall, x in rows:
@@ -240,6 +274,13 @@ def main(argv=None) -> int:
         figure(f"closed loop: {label}", round(DURATION / wall, 1), "x real time",
                note=f"{plant_only / wall:.2f}x plant only" + (f", {base[1] / wall:.1f}x fmpy" if base else ""))
     figure("closed loop: plant only (C RK4, one call per period)", round(DURATION / plant_only, 1), "x real time")
+    figure("closed loop: plant only (C RK4, one call for the horizon)", round(DURATION / plant_one, 1), "x real time")
+    for label in ("runner rk4-c compiled PI", "runner rk4-c compiled PI (real sensors)"):
+        wall = best[label][0]
+        figure(f"closed loop: {label} / plant only (same integrator)", round(plant_only / wall, 3), "x",
+               target=">= 0.9", met=plant_only / wall >= 0.9,
+               note=f"{plant_one / wall:.2f}x the plant in one C call; "
+                    f"{best['runner rk4-c' + label[len('runner rk4-c compiled PI'):]][0] / wall:.2f}x the per-period loop")
     for label, wall, _ in rows:
         if "fused" in label and "ref path" not in label:
             same = plain_real if "real" in label else plain
@@ -249,7 +290,9 @@ def main(argv=None) -> int:
           f"rk4-c loop (/plain; /same: the plain loop with the same sensors, ideal or real), of FMPy's loop (/fmpy) over the variant's.  Fused rows: best of {args.repeat}, "
           f"interleaved with the plain loop; 'real' = virtual sensors with noise (seed 1: the error column then "
           f"shows the noise, not the integrator), 'ideal' = no noise.  Targets: fused >= 0.5x the plain loop "
-          f"(issue 20); runner >= 50x real time and >= 7x the fmpy baseline.")
+          f"(issue 20); compiled PI >= 0.9x the plant only (issue 20); runner >= 50x real time and >= 7x the fmpy "
+          f"baseline.  'runner rk4-c' is the per-period path (compiled = False), the reference of /plain and "
+          f"/same.")
 
     if args.profile:
         pr = cProfile.Profile()
