@@ -358,7 +358,8 @@ def build_run(cfg: RunConfig, *, fmu_path: str | Path | None = None,
             controller = TableLoop(reference, 1.0 / cfg.loop["rate"])
         else:
             controller = _build_controller(cfg, reference)
-        runner = LoopRunner(source, controller, rate=cfg.loop["rate"], estimator=estimator, progress=progress)
+        runner = LoopRunner(source, controller, rate=cfg.loop["rate"], estimator=estimator, progress=progress,
+                            compiled=cfg.loop["compiled"])
     except BaseException:
         source.close()
         raise

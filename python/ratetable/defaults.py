@@ -77,6 +77,7 @@ LOOP = {
     "cvode_rtol": 1e-8,        # CVODE relative tolerance
     "cvode_atol": 1e-12,       # CVODE absolute tolerance (all states)
     "feedback": "gyro_w",      # measurement the controller feeds back: "gyro_w" | "w" | "w_est" (fused)
+    "compiled": True,          # a built-in law inside the C period loop where it applies (docs/closed_loop.md)
 }
 
 #: ``[controller]``: the built-in discrete PI rate controller with anti-windup.

@@ -148,6 +148,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "cvode_atol": Key("float", L["cvode_atol"], "", "CVODE absolute tolerance (state units)", _positive),
         "feedback": Key("str", L["feedback"], "", "measurement the controller feeds back ('w': the true rate, "
                         "a simulated table only)", choices=D.FEEDBACKS),
+        "compiled": Key("bool", L["compiled"], "", "run a built-in law inside the C period loop, a chunk per call, "
+                        "where it applies (docs/closed_loop.md, \"Compiled built-in laws\"); false: the per-period "
+                        "Python path"),
     },
     "controller": {
         "kind": Key("str", C["kind"], "", "control law: 'pi' (rate mode: the built-in PI), 'pid', 'lqr' "
