@@ -14,6 +14,7 @@ Models (``MODELS``):
 * ``dahlquist``: dx/dt = k x, x(0) = x0 (exact solution x0 exp(k t));
 * ``van_der_pol``: Van der Pol's oscillator (nonlinear, no exact solution);
 * ``bouncing_ball`` (state events), ``stair`` (time events) and ``step_counter`` (step events);
+* ``stepped_table``: a table (input ``v_cmd``, outputs ``phi``, ``w``) whose step events move it;
 * ``vendor_table``: a third-party rate table without sensors, states in the
   order (current, rate, angle), an array, an Int32 and a Boolean parameter
   (equations in ``cfmu/vendor_table.c`` and :func:`vendor_rhs`).
@@ -53,9 +54,10 @@ TOKENS = {"dahlquist": "{8c4e810f-3df3-4a00-8276-176fa3c9f000}",
           "bouncing_ball": "{0e1a2b3c-4d5e-4f60-8172-8394a5b6c7d8}",
           "stair": "{7f6e5d4c-3b2a-4190-8f7e-6d5c4b3a2910}",
           "van_der_pol": "{2c3d4e5f-6a7b-4c8d-9e0f-1a2b3c4d5e6f}",
-          "step_counter": "{9a8b7c6d-5e4f-4031-9283-7465a4b3c2d1}"}
+          "step_counter": "{9a8b7c6d-5e4f-4031-9283-7465a4b3c2d1}",
+          "stepped_table": "{3d2c1b0a-9f8e-4d7c-a6b5-c4d3e2f1a0b9}"}
 #: Models whose FMU needs CompletedIntegratorStep (step events); the others declare they do not.
-NEEDS_COMPLETED_STEP = {"step_counter"}
+NEEDS_COMPLETED_STEP = {"step_counter", "stepped_table"}
 #: Event indicators of each model (state events).
 EVENT_INDICATORS = {"bouncing_ball": (1,)}  # the indicator is the height h (vr 1) while the ball flies
 
@@ -98,6 +100,16 @@ MODELS: dict[str, list[Var]] = {
         Var(1, "x", causality="output", initial="exact", start="0"),
         Var(2, "der(x)", derivative=1),
         Var(3, "y", causality="output", variability="discrete", initial="exact", start="0"),
+    ],
+    "stepped_table": [
+        Var(0, "time", causality="independent", unit="s"),
+        Var(1, "phi", causality="output", initial="exact", start="0", unit="rad", description="table angle"),
+        Var(2, "der(phi)", derivative=1, unit="rad/s"),
+        Var(3, "w", causality="output", initial="exact", start="0", unit="rad/s", description="table rate"),
+        Var(4, "der(w)", derivative=3, unit="rad/s2"),
+        Var(5, "y", causality="output", variability="discrete", initial="exact", start="0",
+            description="step events so far"),
+        Var(6, "v_cmd", causality="input", start="0", unit="V", description="command"),
     ],
     "vendor_table": [
         Var(0, "time", causality="independent", unit="s"),

@@ -4,7 +4,7 @@ Each case runs the same table twice, ``compiled=True`` (the runner's default; as
 compiled) and ``compiled=False`` (the per-period path, the Python controller's ``update``), and
 compares every recorded column of every period to 1e-12 relative; the controller's state after the
 run too.  Clamping with anti-windup, real (noisy) sensors with the encoder's angle-dependent noise,
-a disturbance torque, both modes of each law and each kind of reference are covered.
+a disturbance torque, both modes of each law, each kind of reference and step events are covered.
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ import math
 import numpy as np
 import pytest
 
+from _support import cfmu
 from ratetable.control import LQRController, ModelPIController, PIDController, PositionPIController
 from ratetable.loop import LoopRunner, PIRateController, ProfileReference, Segment, SegmentSchedule
 from ratetable.plant import Plant
@@ -191,3 +192,19 @@ def test_progress_and_stop_on_the_compiled_path(table_fmu):
         rec = runner.run(2.5)
     assert rec.meta["compiled_law"] is True and seen == [0, 1000, 2000]
     assert len(rec) == 2500 and rec.meta["state"] == "complete"
+
+
+def test_step_events_end_the_call_and_the_solver_finishes_them(tmp_path):
+    """A table whose step events move it (tests/_support/cfmu/stepped_table.c): each event returns to Python
+    at its period, the solver handles it there, and the trajectory is the per-period path's."""
+    fmu = cfmu.build("stepped_table", tmp_path / "st.fmu")
+    runs = []
+    for compiled in (True, False):
+        ctrl = PIRateController(steps(), DT, kp=2.0, ki=20.0, v_limit=1.5, feedback="w")
+        with FmuTable(Plant(fmu)) as table:
+            rec = LoopRunner(table, ctrl, compiled=compiled).run(0.6)
+            events = table.plant.fmu.n_events
+        assert rec.meta["compiled_law"] is compiled
+        runs.append((rec, ctrl))
+        assert events > 5 and rec["y"][-1] == events  # the events happened, and each one counted
+    _assert_same(runs)
