@@ -139,12 +139,14 @@ REFS = {"segments": steps, "callable": lambda: (lambda t: 0.4 * min(t / 0.1, 1.0
         "profile": lambda: profile(3.0), "profile-rate-only": lambda: profile(3.0, a_ref=False)}
 
 
-@pytest.mark.parametrize("law", sorted(LAWS))
-@pytest.mark.parametrize("ref, ff, v_limit", [("segments", "none", 4.0), ("callable", "none", 45.0),
-                                              ("profile", "profile", 45.0), ("profile-rate-only", "none", 3.0)])
+CASES = [("segments", "none", 4.0), ("callable", "none", 45.0), ("profile", "profile", 45.0),
+         ("profile-rate-only", "none", 3.0)]
+
+
+# an LQR with a feed-forward keeps the per-period path (its current reference is the model's: tested below)
+@pytest.mark.parametrize("law, ref, ff, v_limit", [(law, *c) for law in sorted(LAWS) for c in CASES
+                                                   if not (law.startswith("lqr") and c[1] != "none")])
 def test_designed_laws_equal_their_python_controllers(table_fmu, law, ref, ff, v_limit):
-    if law.startswith("lqr") and ff != "none":
-        pytest.skip("an LQR with a feed-forward keeps the per-period path (its current reference is the model's)")
     runs = _both(table_fmu, lambda: LAWS[law](REFS[ref](), ff, v_limit), 0.6, noise=BlockNoise)
     if v_limit < 10:
         assert _clamped(runs[0][0], v_limit) > 5, "the case is meant to clamp"
