@@ -4,7 +4,8 @@ Each case runs the same table twice, ``compiled=True`` (the runner's default; as
 compiled) and ``compiled=False`` (the per-period path, the Python controller's ``update``), and
 compares every recorded column of every period to 1e-12 relative; the controller's state after the
 run too.  Clamping with anti-windup, real (noisy) sensors with the encoder's angle-dependent noise,
-a disturbance torque, both modes of each law, each kind of reference and step events are covered.
+a disturbance torque, both modes of each law, each kind of reference, each feed-forward (none, a
+profile's, the model's at the measured angle, with their leads) and step events are covered.
 """
 
 from __future__ import annotations
@@ -140,12 +141,10 @@ REFS = {"segments": steps, "callable": lambda: (lambda t: 0.4 * min(t / 0.1, 1.0
 
 
 CASES = [("segments", "none", 4.0), ("callable", "none", 45.0), ("profile", "profile", 45.0),
-         ("profile-rate-only", "none", 3.0)]
+         ("profile-rate-only", "none", 3.0), ("segments", "model", 4.0), ("profile", "model", 45.0)]
 
 
-# an LQR with a feed-forward keeps the per-period path (its current reference is the model's: tested below)
-@pytest.mark.parametrize("law, ref, ff, v_limit", [(law, *c) for law in sorted(LAWS) for c in CASES
-                                                   if not (law.startswith("lqr") and c[1] != "none")])
+@pytest.mark.parametrize("law, ref, ff, v_limit", [(law, *c) for law in sorted(LAWS) for c in CASES])
 def test_designed_laws_equal_their_python_controllers(table_fmu, law, ref, ff, v_limit):
     runs = _both(table_fmu, lambda: LAWS[law](REFS[ref](), ff, v_limit), 0.6, noise=BlockNoise)
     if v_limit < 10:
@@ -153,11 +152,15 @@ def test_designed_laws_equal_their_python_controllers(table_fmu, law, ref, ff, v
     _assert_same(runs)
 
 
-def test_profile_lead_of_the_feedforward(table_fmu):
-    runs = _both(table_fmu, lambda: PIDController(profile(3.0), DT, mode="position", kp=40.0, ki=900.0, kd=0.3,
-                                                  t_filter=4e-4, feedback="gyro_w", feedforward="profile",
-                                                  profile_lead=5e-4), 0.4, noise=BlockNoise)
-    _assert_same(runs)
+@pytest.mark.parametrize("ff_lead, profile_lead", [(1.5e-3, 0.0), (0.0, 5e-4)])
+@pytest.mark.parametrize("law", ["pi-rate", "pid-position", "lqr-rate"])
+def test_feedforward_leads(table_fmu, law, ff_lead, profile_lead):
+    def make():
+        c = LAWS[law](profile(3.0), "model" if ff_lead else "profile", 45.0)
+        c.ff_lead, c.profile_lead = ff_lead, profile_lead
+        return c
+
+    _assert_same(_both(table_fmu, make, 0.4, noise=BlockNoise))
 
 
 class OwnPI(PIRateController):
@@ -165,23 +168,28 @@ class OwnPI(PIRateController):
         return 0.5 * super().update(t, measurements)
 
 
+class AngleNoise(BlockNoise):
+    """A per-step noise source of its own (not SensorNoise): drawn in Python per period."""
+
+    per_step = True
+
+    def sample(self, k, phi):
+        return (1e-3 * phi, *self.all[k, 1:])
+
+
 @pytest.mark.parametrize("case, why", [
     ("own update", "has its own update()"),
-    ("model feed-forward", "model feed-forward"),
-    ("lqr with feed-forward", "current reference"),
+    ("own per-step noise", "drawn per period in Python"),
     ("python rk4", "not the C RK4"),
+    ("compiled = False", "compiled = False"),
 ])
 def test_what_keeps_the_per_period_path(table_fmu, case, why):
     ref = steps()
-    ctrl = {"own update": lambda: OwnPI(ref, DT, feedback="w"),
-            "model feed-forward": lambda: ModelPIController(ref, DT, kp=40.0, ki=900.0, feedback="w",
-                                                            feedforward="model"),
-            "lqr with feed-forward": lambda: LQRController(profile(3.0), DT, mode="rate", k_w=60.0, k_i=0.2,
-                                                           k_z=1500.0, feedback="w", feedforward="profile"),
-            "python rk4": lambda: PIRateController(ref, DT, feedback="w")}[case]()
+    ctrl = OwnPI(ref, DT, feedback="w") if case == "own update" else PIRateController(ref, DT, feedback="w")
     backend = "python" if case == "python rk4" else "c"
-    with FmuTable(Plant(table_fmu, backend=backend)) as table:
-        runner = LoopRunner(table, ctrl)
+    noise = AngleNoise() if case == "own per-step noise" else None
+    with FmuTable(Plant(table_fmu, backend=backend), noise=noise) as table:
+        runner = LoopRunner(table, ctrl, compiled=case != "compiled = False")
         rec = runner.run(0.02)
     assert rec.meta["compiled_law"] is False and why in runner.compiled_reason
     assert len(rec) == 20

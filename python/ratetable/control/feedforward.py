@@ -108,6 +108,17 @@ class ModelFeedForward:
                               f"at phi = {phi!r} rad (voltage Newton residual {res!r} V)")
         return i, v
 
+    def c_source(self) -> tuple[bytes, str, int]:
+        """``(C source, function name, work size)`` of :meth:`__call__`'s CasADi function ``(phi, w, a) -> (i, v,
+        res)`` generated as C (doubles, ``long long`` ints), for a compiled loop that checks ``res`` as
+        :meth:`__call__` does (:mod:`ratetable.loop.compiled`)."""
+        if self._fn.sz_iw():
+            raise ConfigError(f"the feed-forward function needs {self._fn.sz_iw()} integer work entries; "
+                              f"the compiled loop passes none")
+        cg = ca.CodeGenerator("rt_ff", {"with_header": False, "casadi_real": "double", "casadi_int": "long long"})
+        cg.add(self._fn)
+        return cg.dump().encode(), self._fn.name(), int(self._fn.sz_w())
+
     def torque(self, phi, w) -> np.ndarray:
         """The model's ``(bearing.tau, cogging.tau)`` [N.m] at ``phi``, ``w`` (plant parameters)."""
         return np.asarray(self._torque(ca.vertcat(float(phi), float(w), 0.0)), float).ravel()

@@ -3,7 +3,8 @@
 A built-in controller (:class:`ratetable.loop.PIRateController`, and
 :class:`~ratetable.control.ModelPIController`, :class:`~ratetable.control.PositionPIController`,
 :class:`~ratetable.control.PIDController`, :class:`~ratetable.control.LQRController`) whose
-feed-forward depends on time only (none, a profile's ``v_ff``, a ``v_ff(t)``) is described by a
+feed-forward is none, a profile's ``v_ff``, a ``v_ff(t)`` or the model's at the measured angle (its
+CasADi function generated as C) is described by a
 :class:`LawSpec`: its law (kind, mode), gains, clamp and anti-windup, the frame channels it reads,
 its state (the controller's own attributes, read at the start and written back after every chunk)
 and its references sampled for a whole chunk at once (vectorised for
@@ -12,9 +13,8 @@ that can run it (:meth:`ratetable.source.fmu_table.FmuTable.compiled_law`) does 
 periods in one call; :class:`ratetable.loop.LoopRunner` chooses that path by itself
 (docs/closed_loop.md, "Compiled built-in laws").
 
-:func:`compiled_law` returns ``(None, reason)`` for everything else -- a user's controller (or a
-subclass), the model feed-forward (it evaluates the model at the measured angle each period), the
-LQR with a feed-forward (its current reference is the model's) -- which keeps the per-period path.
+:func:`compiled_law` returns ``(None, reason)`` for everything else -- a user's controller, or a
+subclass with its own ``update()`` -- which keeps the per-period path.
 """
 
 from __future__ import annotations
@@ -43,8 +43,13 @@ class LawSpec:
     gains : ``dt, kp, ki, kd, t_filter, d_weight, v_limit, t_track, k_w, k_i, k_z, k_phi`` (0 when unused).
     has_ff : the PI adds ``v_ff`` (the Python controller has a feed-forward).
     has_phi_ref : the reference gives ``phi_ref`` (else the synchronised laws integrate ``dt w_ref``).
-    references : ``t`` (array [s]) -> ``(w_ref, phi_ref, v_ff)`` arrays for those sample times.
+    references : ``t`` (array [s]) -> the six arrays ``w_ref, phi_ref, v_ff`` (a profile's, at its lead),
+        ``a_ref`` and ``w_ref, a_ref`` at ``t + ff_lead`` (zeros where the law does not use them).
     controller : the Python controller (state read from and written back to it).
+    ff_mode : ``"none"``, ``"profile"`` (a function of time) or ``"model"`` (the model at the measured angle).
+    needs_current : the LQR's current reference ``i_ff`` from the model.
+    ff_lead : lead of the model feed-forward [s].
+    ff_model : the :class:`~ratetable.control.feedforward.ModelFeedForward` (its ``c_source()``), or None.
     """
 
     kind: str
@@ -57,6 +62,10 @@ class LawSpec:
     has_phi_ref: bool
     references: Callable[[np.ndarray], tuple]
     controller: Any = field(repr=False)
+    ff_mode: str = "none"
+    needs_current: bool = False
+    ff_lead: float = 0.0
+    ff_model: Any = field(default=None, repr=False)
 
     @property
     def channels(self) -> tuple[str, ...]:
@@ -137,29 +146,35 @@ def law_of(ctrl, cls, kind: str, mode: str, gains: tuple[str, ...]) -> tuple[Law
 
         def refs(t):
             w = rates(t)
-            return w, np.zeros_like(w), (ffs(t) if ffs is not None else np.zeros_like(w))
-        return LawSpec(kind, mode, ctrl.feedback, None, None, g, ff is not None, False, refs, ctrl), ""
+            z = np.zeros_like(w)
+            return w, z, (ffs(t) if ffs is not None else z), z, z, z
+        return LawSpec(kind, mode, ctrl.feedback, None, None, g, ff is not None, False, refs, ctrl,
+                       ff_mode="none" if ff is None else "profile"), ""
     # the laws of ratetable.control.controllers: a reference view (controllers._Reference) and ff_mode
-    if ctrl.ff_mode == "model":
-        return None, "the model feed-forward is evaluated at the measured angle every period"
-    if kind == "lqr" and ctrl.ff is not None:
-        return None, "the LQR's current reference with a feed-forward is the model's"
     samples = _profile_samples(ctrl.ref)
-    profile_ff = ctrl.ff_mode == "profile"
-    lead = ctrl.profile_lead
+    ff_mode, lead, ff_lead = ctrl.ff_mode, ctrl.profile_lead, ctrl.ff_lead
+    pi_rate = (kind, mode) == ("pi", "rate")
+    needs_current = bool(getattr(ctrl, "needs_current", False)) and ctrl.ff is not None
+    # the model ahead: ModelPIController always, the synchronised laws when ff_lead > 0
+    model_ahead = ff_mode == "model" and (pi_rate or ff_lead > 0.0)
 
     def refs(t):
-        phi, w, _, v = samples(t)
-        if profile_ff and lead > 0.0:
+        phi, w, a, v = samples(t)
+        z = np.zeros_like(w)
+        if ff_mode == "profile" and (lead > 0.0 or pi_rate):
             v = samples(t + lead)[3]   # the profile's v_ff leads by profile_lead
-        elif not profile_ff:
-            v = np.zeros_like(w)
-        return w, (np.zeros_like(w) if phi is None else phi), v
+        elif ff_mode != "profile":
+            v = z
+        w_l = a_l = z
+        if model_ahead:
+            _, w_l, a_l, _ = samples(t + ff_lead)
+        return (w, z if phi is None else phi, v, z if a is None else a, w_l, z if a_l is None else a_l)
 
-    if (kind, mode) == ("pi", "rate"):  # ModelPIController: a PIRateController with v_ff(t)
-        return LawSpec(kind, mode, ctrl.feedback, None, None, g, profile_ff, False, refs, ctrl), ""
-    return LawSpec(kind, mode, ctrl.feedback, ctrl.angle_feedback, "i_motor" if kind == "lqr" else None, g, True,
-                   ctrl.ref.kind == "profile", refs, ctrl), ""
+    angle = ctrl.angle_feedback if (not pi_rate or ff_mode == "model") else None
+    return LawSpec(kind, mode, ctrl.feedback, angle, "i_motor" if kind == "lqr" else None, g,
+                   ctrl.ff is not None if pi_rate else True, (not pi_rate) and ctrl.ref.kind == "profile", refs,
+                   ctrl, ff_mode=ff_mode, needs_current=needs_current, ff_lead=ff_lead,
+                   ff_model=ctrl.ff if ff_mode == "model" or needs_current else None), ""
 
 
 def compiled_law(ctrl) -> tuple[LawSpec | None, str]:

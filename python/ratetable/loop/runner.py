@@ -219,11 +219,11 @@ class LoopRunner:
         i = 0
         try:
             t = np.arange(k0, k0 + m) * self.dt  # t_k = k dt, as the source's frame times
-            refs = [np.ascontiguousarray(a, dtype=float) for a in law.spec.references(t)]
+            refs = np.ascontiguousarray(np.vstack(law.spec.references(t)), dtype=float)  # (6, m)
             while i < m:
                 if self._stop[0]:
                     return i, None
-                done, exc = law.periods(block, i, m - i, *refs, w_ref, v_cmd)
+                done, exc = law.periods(block, i, m - i, refs, w_ref, v_cmd)
                 if self.progress is not None:
                     for kk in range(-(-(k0 + i) // 1000) * 1000, k0 + i + done, 1000):
                         self.progress(kk, n)

@@ -26,7 +26,9 @@ from importlib import resources
 from ratetable._native import build_shared_library, cache_dir
 from ratetable.errors import FmuError, SimulationError
 
-__all__ = ["RtContext", "RtLaw", "RtEncoder", "RT_MAXSEC", "RT_MAXHARM", "LAW_KINDS", "RT_MAXX", "RT_MAXV", "RT_STEP_EVENT", "load_library", "cache_dir", "FAIL_FUNCTIONS"]
+__all__ = ["RtContext", "RtLaw", "RtEncoder", "FF_MODES", "RT_MAXFFW", "RT_FF_FAILED", "RT_MAXSEC", "RT_MAXHARM",
+           "LAW_KINDS", "RT_MAXX", "RT_MAXV", "RT_STEP_EVENT", "load_library", "load_function", "cache_dir",
+           "FAIL_FUNCTIONS"]
 
 #: Capacities of the fixed arrays in ``rt_ctx`` (must match rk4.c).
 RT_MAXX = 16
@@ -48,6 +50,11 @@ RT_STEP_EVENT = 100
 
 # no FMA contraction: the compiled laws must round as Python's floats do
 _CFLAGS = ("-O2", "-shared", "-fPIC", "-std=c99", "-ffp-contract=off")
+
+#: ``rt_law.ff_mode`` codes of law.c, the work array's size and rt_loop's code for a failed model feed-forward.
+FF_MODES = {"none": 0, "profile": 1, "model": 2}
+RT_MAXFFW = 256
+RT_FF_FAILED = 200
 
 #: ``rt_law.kind`` codes of law.c: (controller kind, mode) -> code.
 LAW_KINDS = {("pi", "rate"): 1, ("pi", "position"): 2, ("pid", "rate"): 3, ("pid", "position"): 4,
@@ -99,7 +106,9 @@ class RtLaw(ctypes.Structure):
         [(n, ctypes.c_double) for n in ("dt", "kp", "ki", "kd", "t_filter", "d_weight", "v_limit", "t_track",
                                         "k_w", "k_i", "k_z", "k_phi", "integral", "z", "d", "u_prev", "phi_off",
                                         "phi_sum", "w_ref", "phi_ref")] + \
-        [(n, ctypes.c_int64) for n in ("has_u_prev", "has_phi_off", "saturated")]
+        [(n, ctypes.c_int64) for n in ("has_u_prev", "has_phi_off", "saturated", "ff_mode", "needs_current")] + \
+        [("ff_lead", ctypes.c_double), ("ff_fn", ctypes.c_void_p), ("ff_work", ctypes.c_double * RT_MAXFFW),
+         ("ff_fail", ctypes.c_double * 4)]
 
 
 #: Capacities of ``rt_enc`` in law.c (sectors of the encoder's angular law, dA0 harmonics).
@@ -130,8 +139,18 @@ def load_library() -> ctypes.CDLL:
     lib.rt_advance.argtypes = [ctx_p, ctypes.c_void_p, ctypes.c_double, ctypes.c_int64]
     lib.rt_advance.restype = ctypes.c_int
     ptr = ctypes.c_void_p
-    lib.rt_loop.argtypes = [ctx_p, ctypes.POINTER(RtLaw), ptr, ptr, ptr, ctypes.c_int64, ctypes.c_int64, ctypes.c_int64,
-                            ctypes.c_int64, ctypes.c_int64, ctypes.c_double, ctypes.c_int64, ptr, ptr, ptr, ptr, ptr,
-                            ctypes.POINTER(ctypes.c_int64)]
+    i64 = ctypes.c_int64
+    # rt_loop(ctx, law, enc, hold, base, stride, col_noise, col_tau, k0, m, dt, nsub, refs, ref_stride, w_ref, v, done)
+    lib.rt_loop.argtypes = [ctx_p, ctypes.POINTER(RtLaw), ptr, ptr, ptr, i64, i64, i64, i64, i64, ctypes.c_double,
+                            i64, ptr, i64, ptr, ptr, ctypes.POINTER(i64)]
     lib.rt_loop.restype = ctypes.c_int
     return lib
+
+
+def load_function(src: bytes, symbol: str) -> tuple[ctypes.CDLL, int]:
+    """``(library, address of symbol)`` of a generated C function (the model feed-forward's CasADi code),
+    compiled and cached like the helper; keep the library alive while the address is used."""
+    so = build_shared_library(src, "rt_generated.c", "librt_generated.so", _CFLAGS, ("-lm",),
+                              what="a generated feed-forward function", error=FmuError)
+    lib = ctypes.CDLL(str(so))
+    return lib, ctypes.cast(getattr(lib, symbol), ctypes.c_void_p).value

@@ -27,7 +27,8 @@ import ctypes
 import numpy as np
 
 from ratetable.errors import ConfigError
-from ratetable.plant.native import LAW_KINDS, RT_MAXHARM, RT_MAXSEC, RT_STEP_EVENT, RtEncoder, RtLaw
+from ratetable.plant.native import (FF_MODES, LAW_KINDS, RT_FF_FAILED, RT_MAXFFW, RT_MAXHARM, RT_MAXSEC,
+                                    RT_STEP_EVENT, RtEncoder, RtLaw, load_function)
 
 __all__ = ["NativeLaw", "native_law"]
 
@@ -65,15 +66,22 @@ def native_law(table, spec) -> "NativeLaw | str":
         cols[ch] = j
     if (spec.kind, spec.mode) not in LAW_KINDS:
         return f"no compiled law {spec.kind!r} / {spec.mode!r}"
-    return NativeLaw(table, spec, cols, enc)
+    ff = None
+    if spec.ff_model is not None:  # the model feed-forward's CasADi function as C (compiled once, cached)
+        src, name, n_work = spec.ff_model.c_source()
+        if n_work > RT_MAXFFW:
+            return f"the model feed-forward needs {n_work} work entries (the compiled loop has {RT_MAXFFW})"
+        ff = load_function(src, name)
+    return NativeLaw(table, spec, cols, enc, ff)
 
 
 class NativeLaw:
     """``spec`` run by ``rt_loop`` on ``table`` (see module docstring); its state lives in C during the run and
     is written back into the Python controller after every call."""
 
-    def __init__(self, table, spec, cols: dict, enc=None) -> None:
+    def __init__(self, table, spec, cols: dict, enc=None, ff=None) -> None:
         self.table, self.spec = table, spec
+        self._ff_lib = ff  # (library, address): kept loaded while the law runs
         self._enc = enc  # RtEncoder: the encoder noise computed per period in C (a per-step noise source)
         self._enc_ref = ctypes.byref(enc) if enc is not None else None
         L = self._law = RtLaw()
@@ -84,6 +92,8 @@ class NativeLaw:
         L.has_ff, L.has_phi_ref = int(spec.has_ff), int(spec.has_phi_ref)
         for k, v in spec.gains.items():
             setattr(L, k, float(v))
+        L.ff_mode, L.needs_current, L.ff_lead = FF_MODES[spec.ff_mode], int(spec.needs_current), float(spec.ff_lead)
+        L.ff_fn = ff[1] if ff is not None else None
         ints = {f[0] for f in RtLaw._fields_ if f[1] is ctypes.c_int64}
         for k, v in spec.state().items():
             setattr(L, k, int(v) if k in ints else float(v))
@@ -93,9 +103,10 @@ class NativeLaw:
         self._col_tau = len(table.names()) if table._has_tau else -1  # the block's last column
         self._done = ctypes.c_int64(0)
 
-    def periods(self, block, i0: int, m: int, w_r: np.ndarray, phi_r: np.ndarray, v_ff: np.ndarray,
-                w_ref: np.ndarray, v_cmd: np.ndarray) -> tuple[int, BaseException | None]:
-        """Rows ``i0 .. i0 + m - 1`` of ``block`` (references of those rows from ``w_r[i0]``...; commands and
+    def periods(self, block, i0: int, m: int, refs: np.ndarray, w_ref: np.ndarray,
+                v_cmd: np.ndarray) -> tuple[int, BaseException | None]:
+        """Rows ``i0 .. i0 + m - 1`` of ``block`` (their references from column ``i0`` of ``refs``, the
+        ``(6, rows)`` array of :attr:`LawSpec.references <ratetable.loop.compiled.LawSpec>`; commands and
         references into ``v_cmd[i0:]``, ``w_ref[i0:]``); returns (rows done, the exception that ended it)."""
         t = self.table
         k = t._k
@@ -113,9 +124,8 @@ class NativeLaw:
             self._e = np.ascontiguousarray(e)  # kept alive over the call
             self._enc.e, self._enc.e_stride = self._e.ctypes.data, m
         rc = self._loop(t._cref, self._ref, self._enc_ref, t._hold_ptr, t._base + i0 * t._stride, t._stride // 8, t._col_noise,
-                        self._col_tau, k, m, t.dt, t._nsub, w_r.ctypes.data + off, phi_r.ctypes.data + off,
-                        v_ff.ctypes.data + off, w_ref.ctypes.data + off, v_cmd.ctypes.data + off,
-                        ctypes.byref(self._done))
+                        self._col_tau, k, m, t.dt, t._nsub, refs.ctypes.data + off, refs.shape[1],
+                        w_ref.ctypes.data + off, v_cmd.ctypes.data + off, ctypes.byref(self._done))
         done = self._done.value
         t._k = k + done
         L = self._law
@@ -124,6 +134,10 @@ class NativeLaw:
             rc = t.plant.solver.continue_after_step_event(t._k * t.dt, t.dt / t._nsub)
             if rc:
                 return done, t._ctx.error(f" (period {t._k - 1})")
+        elif rc == RT_FF_FAILED:  # ModelFeedForward.__call__'s error, raised where the Python law would
+            phi, w, a, res = L.ff_fail
+            return done, ConfigError(f"feed-forward: the amplifier cannot hold w = {w!r} rad/s, a = {a!r} rad/s2 "
+                                     f"at phi = {phi!r} rad (voltage Newton residual {res!r} V)")
         elif rc:
             return done, t._ctx.error(f" (period {t._k})")
         return done, None
