@@ -17,7 +17,9 @@ import pytest
 
 from _support import cfmu
 from ratetable.control import LQRController, ModelPIController, PIDController, PositionPIController
+from ratetable.errors import ConfigError
 from ratetable.loop import LoopRunner, PIRateController, ProfileReference, Segment, SegmentSchedule
+from ratetable.loop.recorder import MemorySink
 from ratetable.plant import Plant
 from ratetable.sensors import SensorSuite
 from ratetable.source.fmu_table import FmuTable
@@ -218,3 +220,23 @@ def test_step_events_end_the_call_and_the_solver_finishes_them(tmp_path):
         runs.append((rec, ctrl))
         assert events > 5 and rec["y"][-1] == events  # the events happened, and each one counted
     _assert_same(runs)
+
+
+def test_a_model_feedforward_that_cannot_converge_fails_the_run_alike(table_fmu):
+    """Beyond the amplifier's reach the model feed-forward raises (ModelFeedForward.__call__): the compiled loop
+    stops at the same period with the same error, the periods before it recorded."""
+    out = []
+    for compiled in (True, False):
+        ctrl = ModelPIController(lambda t: 0.5 if t < 0.05 else 500.0, DT, kp=40.0, ki=900.0, feedback="w",
+                                 feedforward="model")
+        sink = MemorySink()
+        with FmuTable(Plant(table_fmu)) as table:
+            with pytest.raises(ConfigError, match="feed-forward: the amplifier cannot hold") as exc:
+                LoopRunner(table, ctrl, compiled=compiled).run(0.1, sink)
+        rec = sink.result()
+        assert rec.meta["compiled_law"] is compiled and rec.meta["state"] == "failed"
+        out.append((str(exc.value), rec))
+    assert out[0][0] == out[1][0]
+    assert 40 < len(out[0][1]) == len(out[1][1]) < 100
+    for col in out[0][1].columns:
+        np.testing.assert_array_equal(out[0][1][col], out[1][1][col], err_msg=col)
