@@ -275,12 +275,12 @@ def main(argv=None) -> int:
                note=f"{plant_only / wall:.2f}x plant only" + (f", {base[1] / wall:.1f}x fmpy" if base else ""))
     figure("closed loop: plant only (C RK4, one call per period)", round(DURATION / plant_only, 1), "x real time")
     figure("closed loop: plant only (C RK4, one call for the horizon)", round(DURATION / plant_one, 1), "x real time")
-    for label in ("runner rk4-c compiled PI", "runner rk4-c compiled PI (real sensors)"):
-        wall = best[label][0]
+    for sensors in ("", " (real sensors)"):
+        label = "runner rk4-c compiled PI" + sensors
+        wall, per_period = best[label][0], best["runner rk4-c" + sensors][0]
         figure(f"closed loop: {label} / plant only (same integrator)", round(plant_only / wall, 3), "x",
                target=">= 0.9", met=plant_only / wall >= 0.9,
-               note=f"{plant_one / wall:.2f}x the plant in one C call; "
-                    f"{best['runner rk4-c' + label[len('runner rk4-c compiled PI'):]][0] / wall:.2f}x the per-period loop")
+               note=f"{plant_one / wall:.2f}x the plant in one C call; {per_period / wall:.2f}x the per-period loop")
     for label, wall, _ in rows:
         if "fused" in label and "ref path" not in label:
             same = plain_real if "real" in label else plain

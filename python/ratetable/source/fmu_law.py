@@ -123,8 +123,8 @@ class NativeLaw:
             block.data[i0:i0 + m, j + 1:j + 4] = noise[:, 1:4]
             self._e = np.ascontiguousarray(e)  # kept alive over the call
             self._enc.e, self._enc.e_stride = self._e.ctypes.data, m
-        rc = self._loop(t._cref, self._ref, self._enc_ref, t._hold_ptr, t._base + i0 * t._stride, t._stride // 8, t._col_noise,
-                        self._col_tau, k, m, t.dt, t._nsub, refs.ctypes.data + off, refs.shape[1],
+        rc = self._loop(t._cref, self._ref, self._enc_ref, t._hold_ptr, t._base + i0 * t._stride, t._stride // 8,
+                        t._col_noise, self._col_tau, k, m, t.dt, t._nsub, refs.ctypes.data + off, refs.shape[1],
                         w_ref.ctypes.data + off, v_cmd.ctypes.data + off, ctypes.byref(self._done))
         done = self._done.value
         t._k = k + done
