@@ -205,6 +205,16 @@ def test_progress_and_stop_on_the_compiled_path(table_fmu):
     assert rec.meta["compiled_law"] is True and seen == [0, 1000, 2000]
     assert len(rec) == 2500 and rec.meta["state"] == "complete"
 
+    # a stop request takes effect at the end of the current call: whole chunks, marked interrupted
+    def stop_at(k, n):
+        if k == 1000:
+            runner.request_stop()
+
+    with FmuTable(Plant(table_fmu)) as table:
+        runner = LoopRunner(table, PIRateController(steps(), DT, feedback="w"), progress=stop_at)
+        rec = runner.run(5.0)
+    assert rec.meta["state"] == "interrupted" and len(rec) == 2000
+
 
 def test_step_events_end_the_call_and_the_solver_finishes_them(tmp_path):
     """A table whose step events move it (tests/_support/cfmu/stepped_table.c): each event returns to Python
