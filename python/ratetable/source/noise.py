@@ -113,10 +113,13 @@ class SensorNoise:
         c0 = (k // CHUNK) * CHUNK
         m = max(0, min(CHUNK, self._n - c0))
         batch = self.run.noise_batch(m, start=c0)
-        self._g, self._t, self._c = (batch[key].tolist() for key in ("n_gyro", "n_at", "n_ac"))
+        # arrays for rows() (a compiled loop), plain lists for sample() (per step)
+        self._arrays = [np.asarray(batch[key], dtype=float) for key in ("n_gyro", "n_at", "n_ac")]
+        self._g, self._t, self._c = (a.tolist() for a in self._arrays)
         steps = np.arange(c0, c0 + m)
-        self._e = [None if phi is None else np.asarray(self._run0.encoder_noise(steps, np.full(m, phi))).tolist()
-                   for phi in self._phi_i]
+        self._e_arrays = [None if phi is None else np.asarray(self._run0.encoder_noise(steps, np.full(m, phi)),
+                                                              dtype=float) for phi in self._phi_i]
+        self._e = [None if e is None else e.tolist() for e in self._e_arrays]
         self._c0, self._c1 = c0, c0 + m
 
     def parameter_names(self) -> tuple[str, ...]:
@@ -165,8 +168,9 @@ class SensorNoise:
                 self._chunk(k)
             a, b = k - self._c0, min(self._c1, start + n) - self._c0
             r = slice(k - start, k - start + b - a)
-            out[r, 1], out[r, 2], out[r, 3] = self._g[a:b], self._t[a:b], self._c[a:b]
-            for i, ei in enumerate(self._e):
+            for j, col in enumerate(self._arrays, 1):
+                out[r, j] = col[a:b]
+            for i, ei in enumerate(self._e_arrays):
                 if ei is not None:
                     e[i, r] = ei[a:b]
             k += b - a
