@@ -8,9 +8,13 @@ through the pointers FMPy loaded, so Python pays one ctypes call per period
 for the integration and one for the sample (noise inputs in, outputs out).
 The plant is still the FMU binary.
 
+``law.c``, compiled after ``rk4.c`` into the same library, runs the built-in
+control laws inside a chunk of periods (:func:`rt_loop`, :class:`RtLaw`; used by
+:mod:`ratetable.loop.compiled` through the table source): one call per chunk.
+
 The shared library is built and cached by :mod:`ratetable._native`
 (``$XDG_CACHE_HOME/ratetable/native/<hash>/``, keyed by the SHA-256 of
-``rk4.c`` and the compiler flags).
+``rk4.c`` + ``law.c`` and the compiler flags).
 """
 
 from __future__ import annotations
@@ -22,7 +26,9 @@ from importlib import resources
 from ratetable._native import build_shared_library, cache_dir
 from ratetable.errors import FmuError, SimulationError
 
-__all__ = ["RtContext", "RT_MAXX", "RT_MAXV", "RT_STEP_EVENT", "load_library", "cache_dir", "FAIL_FUNCTIONS"]
+__all__ = ["RtContext", "RtLaw", "RtEncoder", "FF_MODES", "RT_MAXFFW", "RT_FF_FAILED", "RT_MAXSEC", "RT_MAXHARM",
+           "LAW_KINDS", "RT_MAXX", "RT_MAXV", "RT_STEP_EVENT", "load_library", "load_function", "cache_dir",
+           "FAIL_FUNCTIONS"]
 
 #: Capacities of the fixed arrays in ``rt_ctx`` (must match rk4.c).
 RT_MAXX = 16
@@ -42,7 +48,17 @@ FAIL_FUNCTIONS = {
 #: Return code of rt_rk4/rt_advance after a substep at which the FMU asked for event mode (not an error).
 RT_STEP_EVENT = 100
 
-_CFLAGS = ("-O2", "-shared", "-fPIC", "-std=c99")
+# no FMA contraction: the compiled laws must round as Python's floats do
+_CFLAGS = ("-O2", "-shared", "-fPIC", "-std=c99", "-ffp-contract=off")
+
+#: ``rt_law.ff_mode`` codes of law.c, the work array's size and rt_loop's code for a failed model feed-forward.
+FF_MODES = {"none": 0, "profile": 1, "model": 2}
+RT_MAXFFW = 256
+RT_FF_FAILED = 200
+
+#: ``rt_law.kind`` codes of law.c: (controller kind, mode) -> code.
+LAW_KINDS = {("pi", "rate"): 1, ("pi", "position"): 2, ("pid", "rate"): 3, ("pid", "position"): 4,
+             ("lqr", "rate"): 5, ("lqr", "position"): 6}
 
 
 class RtContext(ctypes.Structure):
@@ -83,11 +99,37 @@ class RtContext(ctypes.Structure):
         return FmuError(f"{fn} failed with status {self.fail_status} at t = {self.t:.9g} s{where}")
 
 
+class RtLaw(ctypes.Structure):
+    """ctypes mirror of ``rt_law`` in law.c: a built-in law's parameters and state (field order must match)."""
+
+    _fields_ = [(n, ctypes.c_int64) for n in ("kind", "col_y", "col_phi", "col_i", "has_ff", "has_phi_ref")] + \
+        [(n, ctypes.c_double) for n in ("dt", "kp", "ki", "kd", "t_filter", "d_weight", "v_limit", "t_track",
+                                        "k_w", "k_i", "k_z", "k_phi", "integral", "z", "d", "u_prev", "phi_off",
+                                        "phi_sum", "w_ref", "phi_ref")] + \
+        [(n, ctypes.c_int64) for n in ("has_u_prev", "has_phi_off", "saturated", "ff_mode", "needs_current")] + \
+        [("ff_lead", ctypes.c_double), ("ff_fn", ctypes.c_void_p), ("ff_work", ctypes.c_double * RT_MAXFFW),
+         ("ff_fail", ctypes.c_double * 4)]
+
+
+#: Capacities of ``rt_enc`` in law.c (sectors of the encoder's angular law, dA0 harmonics).
+RT_MAXSEC, RT_MAXHARM = 16, 8
+
+
+class RtEncoder(ctypes.Structure):
+    """ctypes mirror of ``rt_enc`` in law.c: the encoder noise from the true angle (field order must match)."""
+
+    _fields_ = [("n_sec", ctypes.c_int64), ("lo", ctypes.c_double * RT_MAXSEC), ("hi", ctypes.c_double * RT_MAXSEC),
+                ("n_harm", ctypes.c_int64), ("A", ctypes.c_double * RT_MAXHARM), ("B", ctypes.c_double * RT_MAXHARM),
+                ("q", ctypes.c_double), ("ix", ctypes.c_int64), ("col", ctypes.c_int64), ("e", ctypes.c_void_p),
+                ("e_stride", ctypes.c_int64)]
+
+
 @functools.lru_cache(maxsize=1)
 def load_library() -> ctypes.CDLL:
     """The compiled helper (built on first use), with argument types declared."""
-    src = resources.files("ratetable.plant").joinpath("rk4.c").read_bytes()
-    so = build_shared_library(src, "rk4.c", "librt_rk4.so", _CFLAGS, what="the RK4 helper", error=FmuError)
+    here = resources.files("ratetable.plant")
+    src = here.joinpath("rk4.c").read_bytes() + b"\n" + here.joinpath("law.c").read_bytes()
+    so = build_shared_library(src, "rk4.c", "librt_rk4.so", _CFLAGS, ("-lm",), what="the RK4 helper", error=FmuError)
     lib = ctypes.CDLL(str(so))
     ctx_p = ctypes.POINTER(RtContext)
     lib.rt_rk4.argtypes = [ctx_p, ctypes.c_double, ctypes.c_int64]
@@ -96,4 +138,19 @@ def load_library() -> ctypes.CDLL:
     lib.rt_sample.restype = ctypes.c_int
     lib.rt_advance.argtypes = [ctx_p, ctypes.c_void_p, ctypes.c_double, ctypes.c_int64]
     lib.rt_advance.restype = ctypes.c_int
+    ptr = ctypes.c_void_p
+    i64 = ctypes.c_int64
+    # rt_loop(ctx, law, enc, hold, base, stride, col_noise, col_tau, k0, m, dt, nsub, refs, ref_stride, w_ref, v, done)
+    lib.rt_loop.argtypes = [ctx_p, ctypes.POINTER(RtLaw), ptr, ptr, ptr, i64, i64, i64, i64, i64, ctypes.c_double,
+                            i64, ptr, i64, ptr, ptr, ctypes.POINTER(i64)]
+    lib.rt_loop.restype = ctypes.c_int
     return lib
+
+
+def load_function(src: bytes, symbol: str) -> tuple[ctypes.CDLL, int]:
+    """``(library, address of symbol)`` of a generated C function (the model feed-forward's CasADi code),
+    compiled and cached like the helper; keep the library alive while the address is used."""
+    so = build_shared_library(src, "rt_generated.c", "librt_generated.so", _CFLAGS, ("-lm",),
+                              what="a generated feed-forward function", error=FmuError)
+    lib = ctypes.CDLL(str(so))
+    return lib, ctypes.cast(getattr(lib, symbol), ctypes.c_void_p).value

@@ -113,10 +113,13 @@ class SensorNoise:
         c0 = (k // CHUNK) * CHUNK
         m = max(0, min(CHUNK, self._n - c0))
         batch = self.run.noise_batch(m, start=c0)
-        self._g, self._t, self._c = (batch[key].tolist() for key in ("n_gyro", "n_at", "n_ac"))
+        # arrays for rows() (a compiled loop), plain lists for sample() (per step)
+        self._arrays = [np.asarray(batch[key], dtype=float) for key in ("n_gyro", "n_at", "n_ac")]
+        self._g, self._t, self._c = (a.tolist() for a in self._arrays)
         steps = np.arange(c0, c0 + m)
-        self._e = [None if phi is None else np.asarray(self._run0.encoder_noise(steps, np.full(m, phi))).tolist()
-                   for phi in self._phi_i]
+        self._e_arrays = [None if phi is None else np.asarray(self._run0.encoder_noise(steps, np.full(m, phi)),
+                                                              dtype=float) for phi in self._phi_i]
+        self._e = [None if e is None else e.tolist() for e in self._e_arrays]
         self._c0, self._c1 = c0, c0 + m
 
     def parameter_names(self) -> tuple[str, ...]:
@@ -144,6 +147,34 @@ class SensorNoise:
             return e
         # n_enc = Q(phi + dA0 + e) - (phi + dA0), Q rounding to the quantum (plain floats: fast)
         return encoder_noise(self._enc, phi, e)
+
+    def encoder_model(self) -> dict:
+        """What :meth:`sample` computes ``n_enc`` from, for a compiled loop doing the same per step
+        (:mod:`ratetable.source.fmu_law`): the angular law's sectors ``[(lo, hi), ...]`` (law index 1..),
+        the harmonics ``A``, ``B`` of dA0 and the quantum ``q`` [rad]."""
+        enc = self._enc
+        return {"sectors": list(self._sectors), "A": list(enc.harmonics_A), "B": list(enc.harmonics_B),
+                "q": self._q}
+
+    def rows(self, start: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """Samples ``start .. start + n - 1`` for a compiled loop: the noise inputs ``(n, 4)`` with ``n_enc``
+        NaN (it depends on the angle), and the unquantised encoder errors ``e_i`` of every law index ``i``,
+        shape ``(laws, n)`` (NaN for a law no angle selects) -- the values :meth:`sample` uses."""
+        out = np.full((n, 4), np.nan)
+        e = np.full((len(self._sectors) + 1, n), np.nan)
+        k = start
+        while k < start + n:
+            if not self._c0 <= k < self._c1:
+                self._chunk(k)
+            a, b = k - self._c0, min(self._c1, start + n) - self._c0
+            r = slice(k - start, k - start + b - a)
+            for j, col in enumerate(self._arrays, 1):
+                out[r, j] = col[a:b]
+            for i, ei in enumerate(self._e_arrays):
+                if ei is not None:
+                    e[i, r] = ei[a:b]
+            k += b - a
+        return out, e
 
     def sample(self, k: int, phi: float):
         if self.exact:
