@@ -12,19 +12,27 @@ from __future__ import annotations
 import csv
 import math
 
+import pytest
+
 from ratetable.cli import main
 from ratetable.sensors import ENCODER_03
 
 
-def test_lowrate_study_writes_the_table_and_the_two_point_error_follows_its_law(table_fmu, tmp_path):
-    out = tmp_path / "study"
+@pytest.fixture(scope="module")
+def study(table_fmu, tmp_path_factory):
+    out = tmp_path_factory.mktemp("lowrate") / "study"
     assert main(["lowrate-study", "--grades", "nav-fog", "--runs", "1", "--out", str(out), "--fmu", str(table_fmu),
                  "--no-progress"]) == 0
+    return out
+
+
+def test_lowrate_study_writes_the_table_and_the_two_point_error_follows_its_law(study):
+    out = study
     rows = list(csv.DictReader(open(out / "study.csv")))
-    assert len(rows) == 1 * 4 * 4 * 11
+    assert len(rows) == 1 * 4 * 4 * 13
     assert {r["estimator"] for r in rows} == {"enc_ls", "enc_2pt", "gyro", "pm", "kf", "ks", "window", "ks_run",
-                                              "stab_gyro", "stab_window",
-                                              "window_run"}
+                                              "stab_gyro", "stab_position", "stab_window",
+                                              "window_run", "window_stream"}
     assert all(float(r["bound_pct"]) > 0 for r in rows)
     assert (out / "study.png").stat().st_size > 0
     se = math.sqrt(ENCODER_03.error_law().var())
@@ -38,3 +46,74 @@ def test_lowrate_study_writes_the_table_and_the_two_point_error_follows_its_law(
     pooled = math.sqrt(sq / count)
     law = math.sqrt(2) * se / 0.01
     assert 0.5 < pooled / law < 1.6, (pooled, law)
+    # every stability cell that has windows under gyro feedback has them under the other two feedbacks
+    for r in rows:
+        if r["estimator"] == "stab_gyro" and int(r["windows"]):
+            for fb in ("stab_position", "stab_window"):
+                (o,) = [x for x in rows if x["estimator"] == fb and x["rate_dps"] == r["rate_dps"]
+                        and x["angle_deg"] == r["angle_deg"]]
+                assert int(o["windows"]) == int(r["windows"]) and float(o["rms_pct"]) > 0
+
+
+def _allan(out):
+    table: dict = {}
+    for r in csv.DictReader(open(out / "allan.csv")):
+        table.setdefault((r["rate_dps"], r["estimator"]), []).append((float(r["tau_s"]), float(r["adev_dph"])))
+    return table
+
+
+def test_allan_deviation_of_the_gyro_and_encoder_errors_follow_their_white_laws(study):
+    """Independent references: the gyro's error is white (angle random walk N) plus slow terms, so its
+    Allan deviation is ``N / sqrt(tau)`` at short tau; the encoder's first difference ``(e_k - e_{k-1}) /
+    T0`` of a white reading error of s.d. sigma_e has ``sqrt(3) sigma_e / tau`` (half the variance of
+    ``(e_{i+2m} - 2 e_{i+m} + e_i) / tau``).  Each of the 4 runs has 2000 samples; at tau <= 16 ms the
+    overlapping estimate's relative s.d. is under ~7 %, tolerance 20 %."""
+    from ratetable.sensors import get_grade
+
+    table = _allan(study)
+    arw = get_grade("nav-fog").arw
+    se = math.sqrt(ENCODER_03.error_law().var())
+    dph = math.pi / 180 / 3600
+    checked = 0
+    for (rate, name), pts in table.items():
+        for tau, adev in pts:
+            if tau > 0.016 + 1e-12:
+                continue
+            if name == "gyro":
+                ref = arw / math.sqrt(tau) / dph
+            elif name == "enc_diff":
+                ref = math.sqrt(3) * se / tau / dph
+            else:
+                continue
+            assert 0.8 < adev / ref < 1.2, (rate, name, tau, adev, ref)
+            checked += 1
+    assert checked == 4 * 2 * 5
+    assert (study / "allan.png").stat().st_size > 0
+    # every series at every rate, the same tau grid
+    assert {n for _, n in table} == {"enc_diff", "gyro", "pm", "kf", "ks_run", "window_run", "window_stream",
+                                     "bias_true"}
+
+
+def test_bias_estimates_within_their_bounds(study):
+    """bias.csv: per cell and estimator the RMS error of the gyro-bias estimate [deg/h] against the true bias
+    (the draw plus its wander).  The windowed ML's bias lies in the uniform prior's ``[-d, d]`` and so does
+    the true draw, so its error is at most ``2 d`` plus the wander (the "drawn" row).  The wander starts at 0
+    at switch-on (ratetable.sensors.long_time), so its s.d. stays below the flicker sum's stationary s.d.,
+    ~2.3 B (B = 0.003 deg/h for the nav FOG; the rate random walk adds K sqrt(2.7 s), negligible): every
+    "drawn" RMS is below 2.3 B and above 0 (the wander is there)."""
+    from ratetable.sensors import get_grade
+
+    grade = get_grade("nav-fog")
+    dph = math.pi / 180 / 3600
+    d, B = grade.bias_bound / dph, grade.bias_instability / dph
+    rows = list(csv.DictReader(open(study / "bias.csv")))
+    assert {r["estimator"] for r in rows} == {"kf", "ks", "window", "ks_run", "window_run", "window_stream", "drawn"}
+    drawn = {(r["rate_dps"], r["angle_deg"]): float(r["rms_dph"]) for r in rows if r["estimator"] == "drawn"
+             and int(r["windows"])}
+    assert len(drawn) == 10 and max(drawn.values()) < 2.3 * B and min(drawn.values()) > 0
+    for r in rows:
+        if r["estimator"] in ("window", "window_run") and int(r["windows"]):
+            assert float(r["rms_dph"]) <= 2 * d * 1.0001 + drawn[(r["rate_dps"], r["angle_deg"])], r
+        if int(r["windows"]):
+            assert math.isclose(float(r["prior_dph"]), d / math.sqrt(3), rel_tol=1e-9)
+            assert 0 < float(r["bound_dph"]) <= float(r["prior_dph"])

@@ -41,17 +41,32 @@ import sys
 import time
 from pathlib import Path
 
+from ratetable.defaults import CONTROLLER
+
 __all__ = ["register", "run"]
 
 ORDER = 43
 
 RATES_DPS = (1.0, 0.1, 0.01, 0.001)
 ANGLES_DEG = (0.001, 0.01, 0.1, 1.0)
-ESTIMATORS = ("enc_ls", "enc_2pt", "gyro", "pm", "kf", "ks", "window", "ks_run", "window_run")
-#: The table's true rate stability (true mean rate over the window vs the commanded) under two feedbacks.
-STABILITY = ("stab_gyro", "stab_window")
+ESTIMATORS = ("enc_ls", "enc_2pt", "gyro", "pm", "kf", "ks", "window", "ks_run", "window_run", "window_stream")
+#: The table's true rate stability (true mean rate over the window vs the commanded) under three feedbacks.
+STABILITY = ("stab_gyro", "stab_position", "stab_window")
+#: Estimates of the gyro's additive bias, against the true bias's mean over the window ("drawn": the
+#: switch-on draw held, so its error is the true bias's wander).
+BIAS_ESTIMATORS = ("kf", "ks", "window", "ks_run", "window_run", "window_stream", "drawn")
+#: Rate-error series whose Allan deviation is reported ("enc_diff": the encoder's first difference;
+#: "bias_true": the true bias's wander, for scale).
+ALLAN_SERIES = ("enc_diff", "gyro", "pm", "kf", "ks_run", "window_run", "window_stream", "bias_true")
+#: The encoder-position loop: the position-synchronised PI (ratetable.control.controllers.PositionPIController,
+#: ``v = kp (w_ref - gyro_w) + ki (phi_ref - enc_phi)``) with the built-in rate PI's own gains: the same
+#: linear loop, its integral of the gyro rate replaced by the encoder angle; no feed-forward (as the rate PI
+#: on a segment reference).
+POSITION_PI = {"kind": "pi", "mode": "position", "angle_feedback": "enc_phi", "kp": CONTROLLER["kp"],
+               "ki": CONTROLLER["ki"], "feedforward": False}
 MAX_WINDOWS = 4
 T0, RAMP, SETTLE = 1e-3, 0.2, 0.5
+DPH = math.pi / 180 / 3600  # 1 deg/h [rad/s]
 SPAN_DEFAULT, SPAN_FULL = 2.0, 20.0
 
 
@@ -97,12 +112,22 @@ def _bound(gyro, encoder, w: float, L: float) -> float:
 
 
 def _config(suite, w: float, seed, span: float, feedback: str) -> str:
-    """The run config of one study run: ``feedback`` "gyro" (PI on ``gyro_w``) or "window" (PI on the
-    windowed-ML estimate ``w_est``, accelerometers' centripetal channel not fused)."""
+    """The run config of one study run: ``feedback`` "gyro" (the built-in PI on ``gyro_w``), "position"
+    (the position-synchronised PI, :data:`POSITION_PI`: rate term on ``gyro_w``, angle term on ``enc_phi``)
+    or "window" (the built-in PI on the windowed-ML estimate ``w_est``, accelerometers' centripetal channel
+    not fused)."""
     from ratetable.units import DEG
 
-    fb = ('feedback = "gyro_w"\n' if feedback == "gyro" else
-          'feedback = "w_est"\n[fusion]\nestimator = "window"\nacc_c = false\n')
+    if feedback == "gyro":
+        fb = 'feedback = "gyro_w"\n'
+    elif feedback == "position":
+        fb = ('feedback = "gyro_w"\n[controller]\n'
+              + "".join(f"{k} = {v!r}\n".replace("'", '"').replace("False", "false")
+                        for k, v in POSITION_PI.items()))
+    elif feedback == "window":
+        fb = 'feedback = "w_est"\n[fusion]\nestimator = "window"\nacc_c = false\n'
+    else:
+        raise ValueError(feedback)
     return (f'[run]\nname = "lowrate"\n[loop]\nrate = {1 / T0:g}\n{fb}'
             f'[sensors]\nenabled = true\nseed = {int(seed)}\ngyro = "{suite.gyro.name}"\n'
             f'encoder = "{suite.encoder.name}"\n[reference]\nsettle = 0.0\nsegments = [\n'
@@ -122,21 +147,39 @@ def _stability(rec, w: float, span: float) -> dict:
     return out
 
 
-def _feedback_run(fmu, suite, w: float, seed, span: float) -> dict:
-    """:func:`_stability` of a run with the windowed-ML estimate fed back."""
+def _feedback_run(fmu, suite, w: float, seed, span: float, feedback: str) -> dict:
+    """:func:`_stability` of a run with ``feedback`` "position" or "window" (:func:`_config`)."""
     from ratetable.compose import build_run
     from ratetable.config.loader import loads
 
-    with build_run(loads(_config(suite, w, seed, span, "window"), "<lowrate-study>"), fmu_path=fmu) as run_:
+    with build_run(loads(_config(suite, w, seed, span, feedback), "<lowrate-study>"), fmu_path=fmu) as run_:
         rec = run_.execute()
     return _stability(rec, w, span)
 
 
+def _allan_var(e, m):
+    """Overlapping Allan variance of the error series ``e`` at factors ``m`` (:mod:`ratetable.stats.allan`)."""
+    from ratetable.stats.allan import allan_deviation
+
+    return allan_deviation(e, T0, m).adev ** 2
+
+
+def allan_factors(n: int):
+    """Averaging factors of the Allan deviation of a run's analysed span of ``n`` samples: octaves up to n/4."""
+    from ratetable.stats.allan import octave_factors
+
+    return octave_factors(n, 0.25)
+
+
 def _one_run(fmu, suite, w: float, seed, span: float, models: dict) -> dict:
-    """Errors [rad/s] of every estimator in every window of one closed-loop run: {(angle, est): [errors]}.
+    """One closed-loop run under PI on ``gyro_w``: ``{"err": {(angle, est): [mean-rate errors]}, "bias":
+    {(angle, est): [bias errors]}, "allan": {est: Allan variance of the rate error at allan_factors},
+    "m": factors}`` [rad/s, (rad/s)^2].
 
     The run is built by the composition root from a run config (PI on ``gyro_w``, the suite's grades,
-    a ramp of ``RAMP`` then a hold).
+    a ramp of ``RAMP`` then a hold).  The true gyro bias is :meth:`ratetable.sensors.SensorRun.bias_of`
+    of the run's seed (the draw plus the long-time wander); each estimator's estimate of it is the additive
+    bias of the reading (``b_hat + M_hat x_b``, as ``bias_estimates()``).
     """
     import numpy as np
     from scipy.integrate import trapezoid  # np.trapezoid needs numpy >= 2 (pyproject allows 1.26)
@@ -145,43 +188,60 @@ def _one_run(fmu, suite, w: float, seed, span: float, models: dict) -> dict:
     from ratetable.config.loader import loads
     from ratetable.estimators import suite_estimators
     from ratetable.estimators.kalman import KalmanRateEstimator
+    from ratetable.estimators.window import WindowModel, WindowRateEstimator
     from ratetable.fusion.online import FusedRateEstimator
-    from ratetable.sensors import dA0
-    from ratetable.units import DEG
+    from ratetable.sensors import SensorRun, dA0
 
     text = _config(suite, w, seed, span, "gyro")
-    with build_run(loads(text, "<lowrate-study>"), fmu_path=fmu) as run_:
+    cfg = loads(text, "<lowrate-study>")
+    with build_run(cfg, fmu_path=fmu) as run_:
         rec = run_.execute()
         r = float(run_.source.properties["r"])
         suite = run_.suite
     ests = suite_estimators(suite, r)
-    sensors = [ests["encoder"], ests["gyro"], ests["tangential"]]
+    g_est = ests["gyro"]
+    sensors = [ests["encoder"], g_est, ests["tangential"]]
     chans = ("enc_phi", "gyro_w", "acc_t")
     cols = {c: np.asarray(rec[c]) for c in chans}
-    t, phi = np.asarray(rec.t), np.asarray(rec["phi"])
+    t, phi, w_true = np.asarray(rec.t), np.asarray(rec["phi"]), np.asarray(rec["w"])
     n_total = len(t)
+    b_true = SensorRun(suite, seed=cfg.sensors["seed"]).bias_of("gyro", n_total)
+
+    def reading_bias(x):  # the additive bias of the reading from a bias in calibrated units
+        return g_est.b_hat + g_est.M_hat * np.asarray(x)
+
     frames = [{"t": float(t[k]), **{c: float(cols[c][k]) for c in chans}} for k in range(n_total)]
     enc = suite.encoder
     z = cols["enc_phi"] - dA0(cols["enc_phi"], enc.harmonics_A, enc.harmonics_B)
     w_pm = FusedRateEstimator(sensors, T0=T0, w0=0.0, method="pm", record=False).replay({"t": t, **cols}, 0.0)
     kf = KalmanRateEstimator(sensors, T0=T0, w0=0.0)
-    w_kf = np.array([kf.update(f).w for f in frames])
+    w_kf, b_kf = np.empty(n_total), np.empty(n_total)
+    for k, f in enumerate(frames):
+        w_kf[k] = kf.update(f).w
+        b_kf[k] = kf.bias_estimates()["gyro_w"]
+    # the streaming windowed ML as the loop runs it (a solve every 100 periods), replayed on these frames
+    ws = WindowRateEstimator(sensors, T0=T0, w0=0.0)
+    w_ws, b_ws = np.empty(n_total), np.empty(n_total)
+    for k, f in enumerate(frames):
+        w_ws[k] = ws.update(f).w
+        b_ws[k] = ws.bias_estimates()["gyro_w"]
     key = suite.gyro.name
     if key not in models:
-        from ratetable.estimators.window import WindowModel
-
         models[key] = WindowModel(sensors, T0=T0)
     wm = models[key]
+    bname = f"b_{g_est.name}"
     ks = KalmanRateEstimator(sensors, T0=T0, w0=w, w0_sd=1e-2)
     # the offline smoothers over the whole run (from rest): every window's mean rate from one solution
     xs_run, _ = KalmanRateEstimator(sensors, T0=T0, w0=0.0).smooth(frames, w0=0.0)
+    b_ks_run = reading_bias(xs_run[:, 3])
     key_run = (key, n_total)
     if key_run not in models:
-        from ratetable.estimators.window import WindowModel
-
         models[key_run] = WindowModel(sensors, T0=T0)
-    phi_run = models[key_run].solve(frames).phi
+    sol_run = models[key_run].solve(frames)
+    phi_run = sol_run.phi
+    b_w_run = float(reading_bias(sol_run.params[bname]))
     out: dict = {}
+    bias: dict = {}
     for ang in ANGLES_DEG:
         L = math.radians(ang) / w
         for i0, i1 in _windows(L, span, n_total):
@@ -194,16 +254,35 @@ def _one_run(fmu, suite, w: float, seed, span: float, models: dict) -> dict:
                  "kf": trapezoid(w_kf[sl], tt) / Lw}
             xs, _ = ks.smooth(frames[sl], w0=w)
             e["ks"] = (xs[-1, 0] - xs[0, 0]) / Lw
+            b_true_mean = float(np.mean(b_true[sl]))
+            b = {"kf": b_kf[i1], "ks": float(np.mean(reading_bias(xs[:, 3]))),
+                 "ks_run": float(np.mean(b_ks_run[sl])), "window_run": b_w_run, "window_stream": b_ws[i1],
+                 # the switch-on draw held: its error is the wander of the true bias since switch-on
+                 "drawn": b_true[0]}
             if i1 - i0 + 1 >= 3:
                 sol = wm.solve(frames[sl])
                 e["window"] = (sol.phi[-1] - sol.phi[0]) / Lw
+                b["window"] = float(reading_bias(sol.params[bname]))
             e["ks_run"] = (xs_run[i1, 0] - xs_run[i0, 0]) / Lw
             e["window_run"] = (phi_run[i1] - phi_run[i0]) / Lw
+            e["window_stream"] = trapezoid(w_ws[sl], tt) / Lw
             for name, v in e.items():
                 out.setdefault((ang, name), []).append(float(v - truth))
+            for name, v in b.items():
+                bias.setdefault((ang, name), []).append(float(v - b_true_mean))
     for ang, v in _stability(rec, w, span).items():
         out[(ang, "stab_gyro")] = v
-    return out
+    # Allan deviation of each estimator's rate error over the analysed span (after the ramp and settle)
+    i_start = int(round((RAMP + SETTLE) / T0))
+    an = slice(i_start, n_total)
+    ser = {"enc_diff": (np.diff(z) - np.diff(phi))[i_start - 1:] / T0,
+           "gyro": (cols["gyro_w"][an] - g_est.b_hat) / g_est.M_hat - w_true[an],
+           "pm": w_pm[an] - w_true[an], "kf": w_kf[an] - w_true[an], "ks_run": xs_run[an, 1] - w_true[an],
+           "window_run": np.asarray(sol_run.w)[an] - w_true[an], "window_stream": w_ws[an] - w_true[an],
+           "bias_true": b_true[an] - b_true[i_start]}
+    m = allan_factors(n_total - i_start)
+    allan = {name: _allan_var(v, m) for name, v in ser.items()}
+    return {"err": out, "bias": bias, "allan": allan, "m": m}
 
 
 def run(args) -> int:
@@ -236,6 +315,8 @@ def run(args) -> int:
 
     jobs = [(g, rate, k) for g in args.grades for rate in RATES_DPS for k in range(args.runs)]
     errs: dict = {}
+    bias: dict = {}
+    allan: dict = {}
     models: dict = {}
     t_start = time.perf_counter()
     root = np.random.SeedSequence(args.seed)
@@ -244,43 +325,85 @@ def run(args) -> int:
                                  disable=args.no_progress, file=sys.stderr):
         suite = make_suite(T0, g, "servo-qa2000", "servo-qa2000", "encoder-0.3as")
         seed = int(sq.generate_state(1)[0])
-        for (ang, name), v in _one_run(fmu, suite, rate * DEG, seed, span, models).items():
+        res = _one_run(fmu, suite, rate * DEG, seed, span, models)
+        for (ang, name), v in res["err"].items():
             errs.setdefault((g, rate, ang, name), []).extend(v)
-        for ang, v in _feedback_run(fmu, suite, rate * DEG, seed, span).items():
-            errs.setdefault((g, rate, ang, "stab_window"), []).extend(v)
-    rows = []
+        for (ang, name), v in res["bias"].items():
+            bias.setdefault((g, rate, ang, name), []).extend(v)
+        for name, v in res["allan"].items():
+            allan.setdefault((g, rate, name), (res["m"], []))[1].append(v)
+        for fb in ("position", "window"):
+            for ang, v in _feedback_run(fmu, suite, rate * DEG, seed, span, fb).items():
+                errs.setdefault((g, rate, ang, f"stab_{fb}"), []).extend(v)
+    rows, brows, arows = [], [], []
+    enc = get_grade("encoder-0.3as")
     for g in args.grades:
         grade = get_grade(g)
-        enc = get_grade("encoder-0.3as")
         for rate in RATES_DPS:
             w = rate * DEG
             for ang in ANGLES_DEG:
                 L = math.radians(ang) / w
                 bound = _bound(grade, enc, w, L) / w * 100
                 for name in ESTIMATORS + STABILITY:
-                    e = np.array(errs.get((g, rate, ang, name), []))
-                    if e.size:
-                        ms = float(np.mean(e**2))
-                        rms = math.sqrt(ms) / w * 100
-                        se = (np.std(e**2, ddof=1) / math.sqrt(e.size) / (2 * math.sqrt(ms)) / w * 100
-                              if e.size > 1 and ms > 0 else math.nan)
-                    else:
-                        rms = se = math.nan
+                    rms, se, n = _rms(errs.get((g, rate, ang, name), []))
                     rows.append({"grade": g, "rate_dps": rate, "angle_deg": ang, "window_s": L,
-                                 "windows": int(e.size), "estimator": name, "rms_pct": rms, "rms_se_pct": se,
-                                 "bound_pct": bound})
-    with open(out / "study.csv", "w", newline="") as fh:
-        wr = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        wr.writeheader()
-        wr.writerows(rows)
-    _print_table(rows, args.grades)
+                                 "windows": n, "estimator": name, "rms_pct": rms / w * 100,
+                                 "rms_se_pct": se / w * 100, "bound_pct": bound})
+                bb = _bias_bound(grade, enc, L) / DPH
+                for name in BIAS_ESTIMATORS:
+                    rms, se, n = _rms(bias.get((g, rate, ang, name), []))
+                    brows.append({"grade": g, "rate_dps": rate, "angle_deg": ang, "window_s": L, "windows": n,
+                                  "estimator": name, "rms_dph": rms / DPH, "rms_se_dph": se / DPH,
+                                  "bound_dph": bb, "prior_dph": grade.bias_bound / math.sqrt(3) / DPH})
+            for name in ALLAN_SERIES:
+                if (g, rate, name) not in allan:
+                    continue
+                m, vs = allan[(g, rate, name)]
+                av = np.mean(np.array(vs), axis=0)  # the runs' Allan variances averaged
+                for mi, a in zip(m.tolist(), av.tolist()):
+                    arows.append({"grade": g, "rate_dps": rate, "estimator": name, "tau_s": mi * T0,
+                                  "runs": len(vs), "adev_dph": math.sqrt(a) / DPH,
+                                  "adev_pct": math.sqrt(a) / w * 100})
+    for fname, rs in (("study.csv", rows), ("bias.csv", brows), ("allan.csv", arows)):
+        with open(out / fname, "w", newline="") as fh:
+            wr = csv.DictWriter(fh, fieldnames=list(rs[0]))
+            wr.writeheader()
+            wr.writerows(rs)
+    _print_table(rows, brows, args.grades)
     _plot(rows, args.grades, out / "study.png")
-    print(f"{len(jobs)} runs ({args.runs} per grade and rate), span {span:g} s each, in "
-          f"{time.perf_counter() - t_start:.0f} s; wrote {out / 'study.csv'}, {out / 'study.png'}")
+    _plot_allan(arows, args.grades, out / "allan.png")
+    print(f"{len(jobs)} runs ({args.runs} per grade and rate, each also flown under encoder-position and "
+          f"windowed-ML feedback), span {span:g} s each, in {time.perf_counter() - t_start:.0f} s; wrote "
+          + ", ".join(str(out / f) for f in ("study.csv", "bias.csv", "allan.csv", "study.png", "allan.png")))
     return 0
 
 
-def _print_table(rows, grades) -> None:
+def _rms(e) -> tuple[float, float, int]:
+    """RMS of the errors ``e``, its Monte Carlo standard error (delta method: ``sd(e^2) / sqrt(n) / (2 RMS)``)
+    and ``n``; NaN where there are none (and the standard error with one)."""
+    import numpy as np
+
+    e = np.asarray(e, dtype=float)
+    if not e.size:
+        return math.nan, math.nan, 0
+    ms = float(np.mean(e**2))
+    se = (float(np.std(e**2, ddof=1)) / math.sqrt(e.size) / (2 * math.sqrt(ms))
+          if e.size > 1 and ms > 0 else math.nan)
+    return math.sqrt(ms), se, int(e.size)
+
+
+def _bias_bound(gyro, encoder, L: float) -> float:
+    """Gaussian bound [rad/s] of a gyro-bias estimate from one window of length ``L``: the gyro's mean rate
+    (``N / sqrt(L)``) against the encoder's LS slope (its s.d. as in :func:`_bound`), combined with the
+    uniform prior's variance ``d^2 / 3``; the scale-factor error and the wander are left out."""
+    n = int(round(L / T0)) + 1
+    se = math.sqrt(encoder.error_law().var())
+    var_enc = se**2 * 12.0 / (T0**2 * n * (n * n - 1)) if n >= 2 else math.inf
+    var = gyro.arw**2 / L + var_enc
+    return (1.0 / var + 3.0 / gyro.bias_bound**2) ** -0.5
+
+
+def _print_table(rows, brows, grades) -> None:
     def f(v):
         return "-" if not math.isfinite(v) else f"{v:.3g}"
 
@@ -300,9 +423,9 @@ def _print_table(rows, grades) -> None:
             print(f"| {rate:g} | {ang:g} | {rs[0]['window_s']:.3g} | {n} | "
                   + " | ".join(f(r["rms_pct"]) for r in rs) + f" | {f(rs[0]['bound_pct'])} |")
         print(f"\n{g}: the table's true rate stability (true mean rate over the angle vs the commanded), RMS %,"
-              f" under PI on gyro_w and PI on the windowed-ML estimate")
-        print("| rate deg/s | angle deg | n | gyro_w feedback | window feedback |")
-        print("|---|---|---|---|---|")
+              f" under PI on gyro_w, the position PI on enc_phi and PI on the windowed-ML estimate")
+        print("| rate deg/s | angle deg | n | gyro_w feedback | enc_phi position | window feedback |")
+        print("|---|---|---|---|---|---|")
         st: dict = {}
         for r in rows:
             if r["grade"] == g and r["estimator"] in STABILITY and r["windows"]:
@@ -310,6 +433,41 @@ def _print_table(rows, grades) -> None:
         for (rate, ang), d in st.items():
             print(f"| {rate:g} | {ang:g} | {max(x['windows'] for x in d.values())} | "
                   + " | ".join(f(d[k]["rms_pct"]) if k in d else "-" for k in STABILITY) + " |")
+        print(f"\n{g}: gyro bias estimate against the true bias's mean over the window, RMS deg/h "
+              f"(drawn: the switch-on draw, i.e. the wander)")
+        print("| rate deg/s | angle deg | n | " + " | ".join(BIAS_ESTIMATORS) + " | bound | prior |")
+        print("|---" * (5 + len(BIAS_ESTIMATORS)) + "|")
+        bc: dict = {}
+        for r in brows:
+            if r["grade"] == g and r["windows"]:
+                bc.setdefault((r["rate_dps"], r["angle_deg"]), {})[r["estimator"]] = r
+        for (rate, ang), d in bc.items():
+            x = next(iter(d.values()))
+            print(f"| {rate:g} | {ang:g} | {max(v['windows'] for v in d.values())} | "
+                  + " | ".join(f(d[k]["rms_dph"]) if k in d else "-" for k in BIAS_ESTIMATORS)
+                  + f" | {f(x['bound_dph'])} | {f(x['prior_dph'])} |")
+
+
+def _plot_allan(arows, grades, path) -> None:
+    from ratetable._plotting import pyplot, save_figure
+
+    plt = pyplot()
+    fig, axes = plt.subplots(len(grades), len(RATES_DPS), figsize=(4 * len(RATES_DPS), 3.2 * len(grades)),
+                             squeeze=False)
+    for i, g in enumerate(grades):
+        for j, rate in enumerate(RATES_DPS):
+            ax = axes[i][j]
+            for name in ALLAN_SERIES:
+                pts = [(r["tau_s"], r["adev_dph"]) for r in arows
+                       if r["grade"] == g and r["rate_dps"] == rate and r["estimator"] == name]
+                if pts:
+                    ax.loglog(*zip(*pts), marker=".", label=name, ls="--" if name == "bias_true" else "-")
+            ax.set_title(f"{g}, {rate:g} deg/s", fontsize=9)
+            ax.set_xlabel("tau [s]")
+            ax.set_ylabel("Allan dev. of rate error [deg/h]")
+            ax.grid(True, which="both", alpha=0.3)
+    axes[0][0].legend(fontsize=7)
+    save_figure(fig, path)
 
 
 def _plot(rows, grades, path) -> None:

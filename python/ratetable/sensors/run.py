@@ -293,6 +293,23 @@ class SensorRun:
         lt = self._long.get(sensor)
         return white if lt is None else white + lt.get(start, int(n_steps))
 
+    def bias_of(self, sensor: str, n_steps: int, start: int = 0) -> np.ndarray:
+        """The true additive bias [reading unit] of a gyro or accelerometer ``sensor``, steps ``start ..``.
+
+        The run's draw ``b`` (the FMU's ``b_g``, ``b_t``, ``b_c``; an extra sensor's own) plus the
+        long-time terms (bias instability, rate random walk) when the suite has them on: the bias a
+        long-time estimator tracks, the reading minus ``M cos(mis) w`` (or ``M K r a / g``...) minus
+        the white noise.  Shape (n_steps,).
+        """
+        if sensor in self._sig:
+            b = (self.params[f"b_{ROLES[sensor][3]}"] if sensor in ROLES else self.extra_params[sensor]["b"])
+        else:
+            raise ConfigError(f"bias_of: {sensor!r} is not a gyro or accelerometer of the suite; "
+                              f"those are {', '.join(self._sig)}")
+        out = np.full(int(n_steps), float(b))
+        lt = self._long.get(sensor)
+        return out if lt is None else out + lt.get(start, int(n_steps))
+
     def _noise_one(self, sensor: str, k: int) -> float:
         # noise_of at one step, the same value (the same float operations)
         white = float(self._sig[sensor] * self._streams[sensor].one(k)[0])
