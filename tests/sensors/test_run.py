@@ -19,6 +19,7 @@ from ratetable.sensors import (
     SensorSuite,
     dA0,
 )
+from ratetable.errors import ConfigError
 from ratetable.sensors.run import BLOCK
 from ratetable.units import ARCSEC, DEG
 
@@ -163,3 +164,29 @@ def test_readings_apply_the_fmu_sensor_equations():
     for j, name in enumerate(names[1:], start=1):
         np.testing.assert_allclose(y[name], ref[:, j], rtol=1e-13, atol=1e-15 * np.max(np.abs(ref[:, j])),
                                    err_msg=name)
+
+
+def test_bias_of_is_the_reading_less_the_rate_term_and_the_white_noise():
+    """``SensorRun.bias_of``: the draw plus the long-time terms.  A gyro grade whose wander (bias instability
+    B = 20 sigma over tau 0.01-10 s, rate random walk) dwarfs its white noise sigma per sample: the reading
+    at rest less ``bias_of`` has the white noise's s.d. (2 %, 40,000 samples: the s.d.'s own error ~0.4 %)
+    and no lag-1 correlation (4 / sqrt(n)), while the reading less the draw alone is ~20 x wider.  Without
+    the long-time terms ``bias_of`` is the draw ``b_g``; a channel that is not a gyro/accelerometer is
+    refused by name."""
+    gyro = GyroGrade("test-wander", bias_bound=1e-3, arw=1e-6, bias_instability=2e-5 * math.sqrt(1e-3) * 1e3,
+                     rrw=1e-5, flicker_taus=(0.01, 10.0))
+    T0, n = 1e-3, 40_000
+    run = SensorRun(SensorSuite(gyro=gyro, T0=T0), seed=4)
+    sigma = gyro.noise_sigma(T0)
+    y = run.readings(np.zeros(n), np.zeros(n), np.zeros(n), r=0.1)["gyro_w"]
+    res = y - run.bias_of("gyro", n)
+    assert np.std(res) == pytest.approx(sigma, rel=0.02)
+    assert abs(np.mean(res)) < 4 * sigma / math.sqrt(n)
+    assert abs(np.corrcoef(res[:-1], res[1:])[0, 1]) < 4 / math.sqrt(n)
+    assert np.std(y - run.params["b_g"]) > 5 * sigma
+    # chunks agree with the whole (the term of step k depends only on seed, sensor, k)
+    np.testing.assert_array_equal(run.bias_of("gyro", 100, start=1234), run.bias_of("gyro", n)[1234:1334])
+    flat = SensorRun(SensorSuite(gyro=gyro, T0=T0, long_time=False), seed=4)
+    np.testing.assert_array_equal(flat.bias_of("gyro", 10), np.full(10, flat.params["b_g"]))
+    with pytest.raises(ConfigError, match="'encoder' is not a gyro or accelerometer"):
+        run.bias_of("encoder", 10)

@@ -25,13 +25,32 @@ and ``window_run`` the whole run; the streaming ones see the run up to the windo
 encoder's least-squares slope (``sd = sigma_e sqrt(12 / (T0^2 n (n^2 - 1)))``, n readings, sigma_e
 the encoder law's s.d. over the circle) and the gyro's mean (``sqrt(N^2 / L + d^2 / 3 + (w sf)^2 / 3)``):
 ``(1 / sd_enc^2 + 1 / sd_gyro^2)^(-1/2)``.  Errors are in % of the rate; ``rms_se`` is the Monte Carlo
-standard error of the RMS (delta method).  Not done here (issue 19): the bias estimates against their
-wandering truth and the Allan deviation of each estimator's error.
+standard error of the RMS (delta method).  ``window_stream``: the streaming windowed ML as the loop runs
+it (:class:`ratetable.estimators.window.WindowRateEstimator`, a solve every 100 periods, the gyro corrected
+by the current estimates between solves), replayed on the run's frames from its start.
+
+The gyro-bias estimates against their wandering truth (``bias.csv``): the true additive bias of the
+reading at every sample is :meth:`ratetable.sensors.SensorRun.bias_of` of the run's seed (the switch-on
+draw plus the long-time terms, bias instability and rate random walk); per window, the error of each
+estimator's bias against the true bias's mean over the window, in deg/h: ``kf`` and ``window_stream`` at
+the window's end, ``ks`` and ``window`` from the window's frames only, ``ks_run`` (the smoothed bias's mean
+over the window) and ``window_run`` (one bias for the whole run) from the whole run; ``drawn``, the
+switch-on draw held, has the wander as its error.  ``bound_dph``: the Gaussian bound of a bias from one
+window, the gyro's mean (``N / sqrt(L)``) against the encoder's LS slope, combined with the uniform
+prior's variance ``d^2 / 3`` (``prior_dph``: ``d / sqrt(3)``).
+
+The Allan deviation of each estimator's rate error (``allan.csv``, ``allan.png``): per sample, estimate
+minus the true rate over the analysed span (after the ramp and settle), the overlapping Allan variance
+(:func:`ratetable.stats.allan.allan_deviation`) at octave factors up to a quarter of the span, averaged
+over the runs of a grade and rate: ``enc_diff`` (the calibrated encoder's first difference), ``gyro`` (the
+calibrated reading), ``pm``, ``kf``, ``ks_run``, ``window_run``, ``window_stream``; ``bias_true`` is the
+true bias's wander itself, for scale.
 
 The table's own rate stability: the RMS over the same windows of the true mean rate against the
-commanded one, in the gyro-feedback runs above (``stab_gyro``) and in a second run of the same seed
-with the windowed-ML estimate fed back (``stab_window``: ``[loop] feedback = "w_est"``, ``[fusion]
-estimator = "window"``).  Not done: encoder-position feedback (a designed position-mode loop).
+commanded one, in the gyro-feedback runs above (``stab_gyro``) and in two more runs of the same seed:
+the encoder-position loop (``stab_position``: the position-synchronised PI ``v = kp (w_ref - gyro_w) +
+ki (phi_ref - enc_phi)`` with the rate PI's own gains, :data:`POSITION_PI`) and the windowed-ML estimate
+fed back (``stab_window``: ``[loop] feedback = "w_est"``, ``[fusion] estimator = "window"``).
 """
 
 from __future__ import annotations
@@ -76,14 +95,17 @@ def register(sub) -> None:
                        description="Closed-loop runs at 1, 0.1, 0.01 and 0.001 deg/s with virtual sensors; "
                                    "per estimator (encoder LS slope and two-point difference, gyro, per-sample "
                                    "PM, Kalman filter and smoother, windowed ML) the RMS error of the mean rate "
-                                   "over averaging angles of 0.001-1 deg beside its Gaussian bound; CSV and plot.")
+                                   "over averaging angles of 0.001-1 deg beside its Gaussian bound, the gyro-bias "
+                                   "estimates against the true wandering bias, the Allan deviation of each "
+                                   "estimator's error, and the table's true rate stability under gyro, "
+                                   "encoder-position and windowed-ML feedback; CSVs and plots.")
     p.add_argument("--grades", nargs="+", default=["nav-fog", "tactical-fog"], metavar="GRADE",
                    help="gyro grades (default nav-fog tactical-fog)")
     p.add_argument("--runs", type=int, default=3, help="closed-loop runs per grade and rate (default 3)")
     p.add_argument("--full", action="store_true",
                    help=f"span of {SPAN_FULL:g} s per run (default {SPAN_DEFAULT:g} s): the 10 s windows too")
     p.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
-    p.add_argument("--out", required=True, help="output folder (study.csv, study.png)")
+    p.add_argument("--out", required=True, help="output folder (study.csv, bias.csv, allan.csv, study.png, allan.png)")
     p.add_argument("--fmu", default=None, help="table FMU (default: ratetable's own, built when missing)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
