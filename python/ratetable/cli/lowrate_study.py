@@ -85,6 +85,9 @@ POSITION_PI = {"kind": "pi", "mode": "position", "angle_feedback": "enc_phi", "k
                "ki": CONTROLLER["ki"], "feedforward": False}
 MAX_WINDOWS = 4
 T0, RAMP, SETTLE = 1e-3, 0.2, 0.5
+#: Run time after the last window [s]: the whole-run smoothers see readings on both sides of every window's
+#: end (the windowed ML's angle at a span's last sample rests on one gyro reading, 2 T0 sigma_g: README).
+MARGIN = 0.1
 DPH = math.pi / 180 / 3600  # 1 deg/h [rad/s]
 SPAN_DEFAULT, SPAN_FULL = 2.0, 20.0
 
@@ -112,14 +115,16 @@ def register(sub) -> None:
 
 
 def _windows(L: float, span: float, n_total: int) -> list[tuple[int, int]]:
-    """Sample index pairs (i0, i1) of the non-overlapping windows of length L in the run's span."""
+    """Sample index pairs (i0, i1) of the non-overlapping windows of length L in the run's span (the run's
+    last ``MARGIN`` seconds excluded)."""
     i_start = int(round((RAMP + SETTLE) / T0))
     n = int(round(L / T0))
     if n < 1 or L > span + 1e-12:
         return []
     out = []
     i0 = i_start
-    while len(out) < MAX_WINDOWS and i0 + n < n_total:
+    n_end = n_total - int(round(MARGIN / T0))
+    while len(out) < MAX_WINDOWS and i0 + n < n_end:
         out.append((i0, i0 + n))
         i0 += n
     return out
@@ -154,7 +159,7 @@ def _config(suite, w: float, seed, span: float, feedback: str) -> str:
             f'[sensors]\nenabled = true\nseed = {int(seed)}\ngyro = "{suite.gyro.name}"\n'
             f'encoder = "{suite.encoder.name}"\n[reference]\nsettle = 0.0\nsegments = [\n'
             f'  {{kind = "ramp", rate_dps = {w / DEG!r}, duration = {RAMP!r}}},\n'
-            f'  {{kind = "hold", rate_dps = {w / DEG!r}, duration = {SETTLE + span + T0!r}}},\n]\n')
+            f'  {{kind = "hold", rate_dps = {w / DEG!r}, duration = {SETTLE + span + MARGIN + T0!r}}},\n]\n')
 
 
 def _stability(rec, w: float, span: float) -> dict:
