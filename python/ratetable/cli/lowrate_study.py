@@ -21,8 +21,8 @@ Estimators of it:
   readings on both sides of them.
 
 The offline ones (``enc_ls``, ``enc_2pt``, ``ks``, ``window``) see only the window's frames, ``ks_run``
-and ``window_run`` the whole run; the streaming ones see the run up to the window's end.  ``bound``: the Gaussian combination of the
-encoder's least-squares slope (``sd = sigma_e sqrt(12 / (T0^2 n (n^2 - 1)))``, n readings, sigma_e
+and ``window_run`` the whole run (it goes on ``MARGIN`` = 0.1 s past the last window); the streaming ones
+see the run up to the window's end.  ``bound``: the Gaussian combination of the encoder's least-squares slope (``sd = sigma_e sqrt(12 / (T0^2 n (n^2 - 1)))``, n readings, sigma_e
 the encoder law's s.d. over the circle) and the gyro's mean (``sqrt(N^2 / L + d^2 / 3 + (w sf)^2 / 3)``):
 ``(1 / sd_enc^2 + 1 / sd_gyro^2)^(-1/2)``.  Errors are in % of the rate; ``rms_se`` is the Monte Carlo
 standard error of the RMS (delta method).  ``window_stream``: the streaming windowed ML as the loop runs
@@ -143,18 +143,21 @@ def _config(suite, w: float, seed, span: float, feedback: str) -> str:
     (the position-synchronised PI, :data:`POSITION_PI`: rate term on ``gyro_w``, angle term on ``enc_phi``)
     or "window" (the built-in PI on the windowed-ML estimate ``w_est``, accelerometers' centripetal channel
     not fused)."""
+    import json
+
     from ratetable.units import DEG
 
     if feedback == "gyro":
         fb = 'feedback = "gyro_w"\n'
     elif feedback == "position":
-        fb = ('feedback = "gyro_w"\n[controller]\n'
-              + "".join(f"{k} = {v!r}\n".replace("'", '"').replace("False", "false")
-                        for k, v in POSITION_PI.items()))
+        def toml(v):
+            return ("true" if v else "false") if isinstance(v, bool) else json.dumps(v)
+
+        fb = 'feedback = "gyro_w"\n[controller]\n' + "".join(f"{k} = {toml(v)}\n" for k, v in POSITION_PI.items())
     elif feedback == "window":
         fb = 'feedback = "w_est"\n[fusion]\nestimator = "window"\nacc_c = false\n'
     else:
-        raise ValueError(feedback)
+        raise ValueError(f"lowrate-study: feedback must be 'gyro', 'position' or 'window', got {feedback!r}")
     return (f'[run]\nname = "lowrate"\n[loop]\nrate = {1 / T0:g}\n{fb}'
             f'[sensors]\nenabled = true\nseed = {int(seed)}\ngyro = "{suite.gyro.name}"\n'
             f'encoder = "{suite.encoder.name}"\n[reference]\nsettle = 0.0\nsegments = [\n'
