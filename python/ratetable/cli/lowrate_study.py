@@ -20,14 +20,15 @@ Estimators of it:
   window's mean rate from one solution: the bias known from the whole run, the window's ends from the
   readings on both sides of them.
 
-The offline ones (``enc_ls``, ``enc_2pt``, ``ks``, ``window``) see only the window's frames, ``ks_run``
-and ``window_run`` the whole run (it goes on ``MARGIN`` = 0.1 s past the last window); the streaming ones
-see the run up to the window's end.  ``bound``: the Gaussian combination of the encoder's least-squares
-slope (``sd = sigma_e sqrt(12 / (T0^2 n (n^2 - 1)))``, n readings, sigma_e the encoder law's s.d. over
-the circle) and the gyro's mean (``sqrt(N^2 / L + d^2 / 3 + (w sf)^2 / 3)``): ``(1 / sd_enc^2 + 1 / sd_gyro^2)^(-1/2)``.  Errors are in % of the rate; ``rms_se`` is the Monte Carlo
-standard error of the RMS (delta method).  ``window_stream``: the streaming windowed ML as the loop runs
-it (:class:`ratetable.estimators.window.WindowRateEstimator`, a solve every 100 periods, the gyro corrected
-by the current estimates between solves), replayed on the run's frames from its start.
+The offline ones (``enc_ls``, ``enc_2pt``, ``ks``, ``window``) see only the window's frames, ``ks_run`` and
+``window_run`` the whole run (it goes on ``MARGIN`` = 0.1 s past the last window); the streaming ones see the
+run up to the window's end. ``bound``: the Gaussian combination of the encoder's least-squares slope (``sd =
+sigma_e sqrt(12 / (T0^2 n (n^2 - 1)))``, n readings, sigma_e the encoder law's s.d. over the circle) and the
+gyro's mean (``sqrt(N^2 / L + d^2 / 3 + (w sf)^2 / 3)``): ``(1 / sd_enc^2 + 1 / sd_gyro^2)^(-1/2)``. Errors
+are in % of the rate; ``rms_se`` is the Monte Carlo standard error of the RMS (delta method).
+``window_stream``: the streaming windowed ML as the loop runs it
+(:class:`ratetable.estimators.window.WindowRateEstimator`, a solve every 100 periods, the gyro corrected by
+the current estimates between solves), replayed on the run's frames from its start.
 
 The gyro-bias estimates against their wandering truth (``bias.csv``): the true additive bias of the
 reading at every sample is :meth:`ratetable.sensors.SensorRun.bias_of` of the run's seed (the switch-on
