@@ -1,10 +1,14 @@
-"""``ratetable lowrate-study`` end to end (one run per rate, one gyro grade).
+"""``ratetable lowrate-study`` end to end (one run per rate, one gyro grade; one study shared by the tests).
 
-The table has a row for every grade, rate, averaging angle and estimator, the bound beside each;
-the encoder's two-point difference, whose error law is known (``sqrt(2) sigma_e / L``, sigma_e the
-encoder law's s.d. over the circle), has its RMS within 0.5-1.6 x of it in the 10 ms windows of
-the runs pooled (1 deg/s over 0.01 deg and 0.1 deg/s over 0.001 deg: 8 windows, the RMS's own
-s.d. ~25 %); the plot is written.
+* study.csv has a row for every grade, rate, averaging angle and estimator, the bound beside each; the
+  encoder's two-point difference, whose error law is known (``sqrt(2) sigma_e / L``, sigma_e the encoder
+  law's s.d. over the circle), has its RMS within 0.5-1.6 x of it in the 10 ms windows of the runs pooled
+  (1 deg/s over 0.01 deg and 0.1 deg/s over 0.001 deg: 8 windows, the RMS's own s.d. ~25 %); the three
+  feedbacks' stability rows have the same windows; the plot is written;
+* allan.csv: the gyro's and the encoder difference's error follow their white laws (``N / sqrt(tau)``,
+  ``sqrt(3) sigma_e / tau``) within 20 % at tau <= 16 ms;
+* bias.csv: the windowed ML's bias error within ``2 d`` plus the wander; the wander (the switch-on draw's
+  error) above 0 and below the flicker term's stationary s.d.
 """
 
 from __future__ import annotations
