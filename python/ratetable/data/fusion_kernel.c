@@ -25,6 +25,10 @@ typedef struct {
     double x0, inv_d, delta;
     int64_t kmax;
     const double *l, *d1, *d2;
+    /* screen="bounds": sparse table of the maxima of d2 over blocks of 2^BLK_SHIFT nodes,
+     * st[lev * nb + j] = max of d2 over blocks j .. j + 2^lev - 1 (NULL: the block has no bound tables) */
+    const double *st;
+    int64_t nb;
 } rt_tab;
 
 typedef struct {
@@ -36,6 +40,7 @@ typedef struct {
 typedef struct {
     double flat_tol, grid_spacing, tie_margin, half_chi2, screen_slack;
     int64_t max_grid, newton_steps, crossing_steps, flat_steps, interval;
+    int64_t screen; /* 0: exhaustive (the grid screen), 1: bounds (certified-concave pieces, grid fallback) */
 } rt_opts;
 
 #define MAXN 32
@@ -108,6 +113,9 @@ static void refine(const item *it, int m, const double *lg, int64_t g, double lo
     *px = x; *pv = v; *pc = d2;
 }
 
+static double cross_newton(const item *it, int m, double x, double level, double p, int side, double curv,
+                           int64_t steps);
+
 static double crossing(const item *it, int m, const double *lg, double g0, double h, int64_t ng, double x,
                        double level, double lo, double hi, int side, double curv, int64_t steps, double slack) {
     double thr = level - slack;
@@ -126,6 +134,13 @@ static double crossing(const item *it, int m, const double *lg, double g0, doubl
             if (gk > x && lg[k] < thr) { p = gk; break; }
         }
     }
+    return cross_newton(it, m, x, level, p, side, curv, steps);
+}
+
+/* The level crossing between x (l(x) >= level) and p: p itself when l(p) >= level (the level is not
+ * reached: p is a bracket end), else safeguarded Newton on l - level from the quadratic model's point. */
+static double cross_newton(const item *it, int m, double x, double level, double p, int side, double curv,
+                           int64_t steps) {
     if (v1(it, m, p) >= level) return p;
     double q = x;
     double drop = v1(it, m, x) - level;
@@ -205,8 +220,9 @@ static void screen(const item *it, int m, double lo, double h, int64_t ng, doubl
     }
 }
 
-/* One sample.  y, s, used: n entries; tabs, mag, feat: per sensor.  out: w, lo, hi, loglik. */
-static int solve_one(int n, const rt_tab *tabs, const int8_t *magv, const double *feat, const rt_opts *o,
+/* One sample by the grid screen (screen="exhaustive", the reference).  y, s, used: n entries; tabs, mag,
+ * feat: per sensor.  out: w, lo, hi, loglik. */
+static int solve_grid(int n, const rt_tab *tabs, const int8_t *magv, const double *feat, const rt_opts *o,
                      const double *y, const double *s, const int8_t *used, double lo, double hi, double *out) {
     item it[MAXN];
     double lg[MAXG];
@@ -255,6 +271,193 @@ static int solve_one(int n, const rt_tab *tabs, const int8_t *magv, const double
     }
     out[3] = v1(it, m, w) + cst;
     return 0;
+}
+
+
+/* ------------------------------------------------------------------ ML, screen="bounds" */
+/* The grid screen exists because l may be multimodal.  It need not be where l is concave: there the
+ * maximum is unique and safeguarded Newton finds it, and a superlevel set {l >= c} is one interval, so a
+ * level crossing is the one sign change of l - c.  The model's curvature in a cell of table i is
+ * d2[k] / s_i^2 (h_i is linear in w on either side of 0), so on [a, b] (not straddling 0 when a magnitude
+ * sensor is used)
+ *     l'' <= sum_i max_{k in K_i(a, b)} d2_i[k] / s_i^2,
+ * K_i the cells that u_i(w) crosses for w in [a, b]; the maxima come from each table's sparse table of
+ * block maxima in O(1).  The bracket (split at 0 with a magnitude sensor) is bisected until every piece
+ * has a non-positive bound, at most BND_DEPTH times; a sample with an uncertified piece takes the grid
+ * screen (solve_grid).  The maximum is the best of the pieces' maxima; the flat-top edges and the
+ * interval ends are level crossings followed from piece to piece. */
+#define BLK_SHIFT 4
+#define BND_DEPTH 4
+#define MAXP 64
+/* Newton on a piece stops when the step is below this fraction of the sharpest feature scale */
+#define BND_XTOL 1e-9
+#define BND_STEPS 60
+
+static inline double d2max(const rt_tab *t, int64_t k0, int64_t k1) {
+    int64_t j0 = k0 >> BLK_SHIFT, j1 = k1 >> BLK_SHIFT;
+    uint64_t len = (uint64_t)(j1 - j0 + 1);
+    int lev = 63 - __builtin_clzll(len);
+    const double *r = t->st + (int64_t)lev * t->nb;
+    double x = r[j0], y = r[j1 - ((int64_t)1 << lev) + 1];
+    return x > y ? x : y;
+}
+
+/* upper bound of l'' on [a, b]; sg: the sign of w on the piece (magnitude sensors: |w| = sg w) */
+static double curv_bound(const item *it, int m, double a, double b, double sg) {
+    double c = 0.0;
+    for (int i = 0; i < m; i++) {
+        const rt_tab *t = it[i].t;
+        double ha = it[i].mag ? sg * a : a, hb = it[i].mag ? sg * b : b;
+        int64_t ka = clampk(it[i].a - ha * it[i].b, t->kmax), kb = clampk(it[i].a - hb * it[i].b, t->kmax);
+        c += (ka < kb ? d2max(t, ka, kb) : d2max(t, kb, ka)) * it[i].inv_s * it[i].inv_s;
+    }
+    return c;
+}
+
+/* pieces of [a, b] with l'' <= 0, appended in order; returns the new count or -1 (not certified) */
+static int certify(const item *it, int m, double a, double b, double sg, int depth, double *pa, double *pb,
+                   double *ps, int np) {
+    if (curv_bound(it, m, a, b, sg) <= 0.0) {
+        if (np >= MAXP) return -1;
+        pa[np] = a; pb[np] = b; ps[np] = sg;
+        return np + 1;
+    }
+    if (depth == 0) return -1;
+    double c = 0.5 * (a + b);
+    np = certify(it, m, a, c, sg, depth - 1, pa, pb, ps, np);
+    return np < 0 ? -1 : certify(it, m, c, b, sg, depth - 1, pa, pb, ps, np);
+}
+
+/* v3 on a piece of sign sg: the one-sided derivative at w = 0 (v3 gives a magnitude sensor none there) */
+static void v3s(const item *it, int m, double w, double sg, double *pv, double *pg, double *pc) {
+    double tv = 0, tg = 0, tc = 0;
+    for (int i = 0; i < m; i++) {
+        const rt_tab *t = it[i].t;
+        double hw = it[i].mag ? sg * w : w;
+        double u = it[i].a - hw * it[i].b;
+        int64_t k = clampk(u, t->kmax);
+        double tt = (u - 0.5 - (double)k) * t->delta;
+        double c = t->d2[k];
+        double g = t->d1[k] + tt * c;
+        tv += t->l[k] + tt * (g - 0.5 * tt * c);
+        g *= it[i].inv_s;
+        if (it[i].mag) g *= sg;
+        tg -= g;
+        tc += c * it[i].inv_s * it[i].inv_s;
+    }
+    *pv = tv; *pg = tg; *pc = tc;
+}
+
+/* maximum of l on a piece where l is concave: safeguarded Newton on l' in [a, b], an end when l'
+ * points out of the piece there */
+static void piece_max(const item *it, int m, double a, double b, double sg, double xtol, double *px,
+                      double *pv, double *pc) {
+    double x = 0.5 * (a + b), v, d1, d2;
+    int ea = 0, eb = 0; /* an end's derivative was checked (it points inwards) */
+    v3s(it, m, x, sg, &v, &d1, &d2);
+    for (int s = 0; s < BND_STEPS; s++) {
+        if (d1 > 0) {
+            if (x == b) break; /* the maximum is the piece's right end */
+            a = x; ea = 1;
+        } else if (d1 < 0) {
+            if (x == a) break;
+            b = x; eb = 1;
+        } else {
+            break;
+        }
+        double xn = d2 < 0 ? x - d1 / d2 : (d1 > 0 ? INFINITY : -INFINITY);
+        if (!(a <= xn && xn <= b)) {
+            /* Newton leaves the piece: try the end it points to, once; then bisect */
+            if (xn > b && !eb) xn = b;
+            else if (xn < a && !ea) xn = a;
+            else xn = 0.5 * (a + b);
+        }
+        int done = fabs(xn - x) <= xtol;
+        x = xn;
+        v3s(it, m, x, sg, &v, &d1, &d2);
+        if (done) break;
+    }
+    *px = x; *pv = v; *pc = d2;
+}
+
+/* index of the piece holding w */
+static int piece_of(const double *pb, int np, double w) {
+    for (int j = 0; j < np; j++) if (w <= pb[j]) return j;
+    return np - 1;
+}
+
+/* where l falls to level going from x (in piece j) towards side: each piece's superlevel set is an
+ * interval, so the crossing is in the first piece whose far end is below the level */
+static double cross_pieces(const item *it, int m, const double *pa, const double *pb, int np, int j, double x,
+                           double level, int side, double curv, int64_t steps) {
+    for (;;) {
+        double end = side < 0 ? pa[j] : pb[j];
+        if (j + side < 0 || j + side >= np || v1(it, m, end) < level)
+            return cross_newton(it, m, x, level, end, side, curv, steps);
+        /* l(end) >= level: continue in the next piece from its near end */
+        double v, d1;
+        j += side;
+        x = end;
+        v3(it, m, x, &v, &d1, &curv);
+    }
+}
+
+/* One sample by screen="bounds"; returns 1 (out filled), 0 (not certified: use the grid), -1 (no data) */
+static int solve_bounds(int n, const rt_tab *tabs, const int8_t *magv, const double *feat, const rt_opts *o,
+                        const double *y, const double *s, const int8_t *used, double lo, double hi, double *out) {
+    item it[MAXN];
+    double pa[MAXP], pb[MAXP], ps[MAXP];
+    int any_mag;
+    double fmin, cst;
+    int m = setup(n, tabs, magv, feat, y, s, used, it, &fmin, &cst, &any_mag);
+    if (m == 0) return -1;
+    for (int i = 0; i < m; i++) if (!it[i].t->st) return 0;
+    int np = 0;
+    if (any_mag && lo < 0.0 && 0.0 < hi) {
+        np = certify(it, m, lo, 0.0, -1.0, BND_DEPTH, pa, pb, ps, 0);
+        if (np > 0) np = certify(it, m, 0.0, hi, 1.0, BND_DEPTH, pa, pb, ps, np);
+    } else {
+        np = certify(it, m, lo, hi, (any_mag && hi <= 0.0) ? -1.0 : 1.0, BND_DEPTH, pa, pb, ps, 0);
+    }
+    if (np <= 0) return 0;
+    double xtol = BND_XTOL * fmin;
+    double x = 0, lx = -INFINITY, cx = 0;
+    int jx = 0;
+    for (int j = 0; j < np; j++) {
+        double xj, vj, cj;
+        piece_max(it, m, pa[j], pb[j], ps[j], xtol, &xj, &vj, &cj);
+        if (vj > lx) { x = xj; lx = vj; cx = cj; jx = j; }
+    }
+    /* the grid screen's step (the flat-top test is relative to it, as in solve_grid) */
+    int64_t ng = grid_size(lo, hi, o->grid_spacing, fmin, 9, o->max_grid < MAXG ? o->max_grid : MAXG);
+    double h = (hi - lo) / (double)(ng - 1);
+    double w = x;
+    int64_t csteps = o->crossing_steps + 15; /* a piece end is a looser outer bracket than a screen point */
+    if (sqrt(2.0 * o->flat_tol / (-cx > 1e-300 ? -cx : 1e-300)) > 0.125 * h) {
+        double lev = lx - o->flat_tol;
+        w = 0.5 * (cross_pieces(it, m, pa, pb, np, jx, x, lev, -1, cx, o->flat_steps + 15)
+                   + cross_pieces(it, m, pa, pb, np, jx, x, lev, +1, cx, o->flat_steps + 15));
+        jx = piece_of(pb, np, w);
+    }
+    out[0] = w;
+    if (o->interval) {
+        double lev = lx - o->half_chi2;
+        out[1] = cross_pieces(it, m, pa, pb, np, jx, w, lev, -1, cx, csteps);
+        out[2] = cross_pieces(it, m, pa, pb, np, jx, w, lev, +1, cx, csteps);
+    } else {
+        out[1] = out[2] = NAN;
+    }
+    out[3] = v1(it, m, w) + cst;
+    return 1;
+}
+
+static int solve_one(int n, const rt_tab *tabs, const int8_t *magv, const double *feat, const rt_opts *o,
+                     const double *y, const double *s, const int8_t *used, double lo, double hi, double *out) {
+    if (o->screen == 1) {
+        int r = solve_bounds(n, tabs, magv, feat, o, y, s, used, lo, hi, out);
+        if (r != 0) return r < 0;
+    }
+    return solve_grid(n, tabs, magv, feat, o, y, s, used, lo, hi, out);
 }
 
 int rt_ml_solve(int64_t N, int n, const rt_tab *tabs, const int8_t *magv, const double *feat, const void *opts,

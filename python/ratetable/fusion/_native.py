@@ -27,7 +27,7 @@ import numpy as np
 from ratetable._native import build_shared_library
 from ratetable.errors import FusionError
 
-__all__ = ["RtTab", "RtOpts", "RtPmOpts", "Kernel", "load_kernel", "gate_fast", "MAX_SENSORS", "MAX_GRID", "MAX_FINE"]
+__all__ = ["RtTab", "RtOpts", "curvature_bounds", "RtPmOpts", "Kernel", "load_kernel", "gate_fast", "MAX_SENSORS", "MAX_GRID", "MAX_FINE"]
 
 #: Capacities of the kernel (must match fusion_kernel.c).
 MAX_SENSORS = 32
@@ -40,7 +40,8 @@ class RtTab(ctypes.Structure):
     """ctypes mirror of ``rt_tab``."""
 
     _fields_ = [("x0", ctypes.c_double), ("inv_d", ctypes.c_double), ("delta", ctypes.c_double),
-                ("kmax", ctypes.c_int64), ("l", ctypes.c_void_p), ("d1", ctypes.c_void_p), ("d2", ctypes.c_void_p)]
+                ("kmax", ctypes.c_int64), ("l", ctypes.c_void_p), ("d1", ctypes.c_void_p), ("d2", ctypes.c_void_p),
+                ("st", ctypes.c_void_p), ("nb", ctypes.c_int64)]
 
 
 class RtOpts(ctypes.Structure):
@@ -49,7 +50,37 @@ class RtOpts(ctypes.Structure):
     _fields_ = [("flat_tol", ctypes.c_double), ("grid_spacing", ctypes.c_double), ("tie_margin", ctypes.c_double),
                 ("half_chi2", ctypes.c_double), ("screen_slack", ctypes.c_double), ("max_grid", ctypes.c_int64),
                 ("newton_steps", ctypes.c_int64), ("crossing_steps", ctypes.c_int64),
-                ("flat_steps", ctypes.c_int64), ("interval", ctypes.c_int64)]
+                ("flat_steps", ctypes.c_int64), ("interval", ctypes.c_int64), ("screen", ctypes.c_int64)]
+
+
+#: Nodes per block of the curvature bound tables (must match BLK_SHIFT in fusion_kernel.c).
+_BLK = 16
+def curvature_bounds(table) -> np.ndarray:
+    """Sparse table of the maxima of ``table.d2`` over blocks of ``_BLK`` nodes (screen="bounds").
+
+    Row ``lev`` holds, at block ``j``, the maximum over blocks ``j .. j + 2**lev - 1`` (clipped at the
+    end), so the maximum over any block range is the larger of two entries.  Built once per table
+    (kept on the table: tables are shared between blocks).
+    """
+    hit = getattr(table, "_curvature_bounds", None)
+    if hit is not None:
+        return hit
+    d2 = table.d2
+    nb = -(-d2.size // _BLK)
+    pad = np.full(nb * _BLK, -np.inf)
+    pad[:d2.size] = d2
+    rows = [pad.reshape(nb, _BLK).max(axis=1)]
+    span = 1
+    while 2 * span <= nb:
+        prev = rows[-1]
+        nxt = prev.copy()
+        nxt[:nb - span] = np.maximum(prev[:nb - span], prev[span:])
+        rows.append(nxt)
+        span *= 2
+    st = np.ascontiguousarray(np.stack(rows))
+    st.setflags(write=False)
+    object.__setattr__(table, "_curvature_bounds", st)  # a frozen dataclass: a cache, not a field
+    return st
 
 
 class RtPmOpts(ctypes.Structure):
@@ -120,9 +151,11 @@ class Kernel:
         ``RtOpts`` or ``RtPmOpts``.
     n_out : int
         Outputs per sample (4 for ML: w, lo, hi, loglik; 5 for PM: + sd).
+    bounds : bool
+        Build the tables' curvature bounds (:func:`curvature_bounds`, for ML's ``screen="bounds"``).
     """
 
-    def __init__(self, block, entry: str, opts, n_out: int) -> None:
+    def __init__(self, block, entry: str, opts, n_out: int, bounds: bool = False) -> None:
         if block.n > MAX_SENSORS:
             raise FusionError(f"backend 'c' handles at most {MAX_SENSORS} sensors, got {block.n}; "
                               f"use backend='numpy'")
@@ -131,9 +164,12 @@ class Kernel:
         n = self.n = block.n
         self.n_out = n_out
         tabs = (RtTab * n)()
+        self._bounds = [curvature_bounds(t) for t in block.tables] if bounds else None
         for i, t in enumerate(block.tables):
+            st = self._bounds[i] if bounds else None
             tabs[i] = RtTab(t.x0, t.inv_delta, t.delta, t.l.size - 1, t.l.ctypes.data, t.d1.ctypes.data,
-                            t.d2.ctypes.data)
+                            t.d2.ctypes.data, None if st is None else st.ctypes.data,
+                            0 if st is None else st.shape[1])
         self._tables = block.tables  # the node arrays must outlive the struct array
         self._tabs = tabs
         self._mag = np.ascontiguousarray(block._mag, dtype=np.int8)

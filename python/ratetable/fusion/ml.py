@@ -61,6 +61,8 @@ _CROSS_REL = 1e-6
 #: Default screening spacing of the C kernel and of the numpy backend [feature scales] (see ``grid_spacing``).
 _C_SPACING = 0.25
 _NUMPY_SPACING = 0.5
+#: Screens of the C kernel (index = the kernel's ``rt_opts.screen``): the grid, or certified-concave pieces.
+SCREENS = ("exhaustive", "bounds")
 #: Streaming path: screens of at most this many (point, sensor) evaluations run in plain Python.
 _PY_SCREEN = 512
 
@@ -110,7 +112,7 @@ class MaximumLikelihoodFusion(FusionBlock):
     def __init__(self, sensors, *, gate: float = D["gate"], flat_tol: float = D["flat_tol"],
                  grid_spacing: float | None = None, max_grid: int = D["max_grid"], tie_margin: float = D["tie_margin"],
                  newton_steps: int = D["newton_steps"], crossing_steps: int = D["crossing_steps"],
-                 interval: bool = D["interval"], backend: str = D["backend"]):
+                 interval: bool = D["interval"], backend: str = D["backend"], screen: str | None = None):
         super().__init__(sensors, gate=gate)
         if not flat_tol > 0:
             raise FusionError(f"flat_tol must be > 0, got {flat_tol!r}")
@@ -129,6 +131,13 @@ class MaximumLikelihoodFusion(FusionBlock):
         if backend not in ("c", "numpy"):
             raise FusionError(f"backend must be 'c' or 'numpy', got {backend!r}")
         self.backend = backend
+        if screen is None:
+            screen = "bounds" if backend == "c" else "exhaustive"
+        if screen not in SCREENS:
+            raise FusionError(f"screen must be one of {SCREENS}, got {screen!r}")
+        if screen == "bounds" and backend != "c":
+            raise FusionError("screen='bounds' needs backend='c' (the numpy backend screens exhaustively)")
+        self.screen = screen
         if backend == "c":
             self._init_kernel()
         else:
@@ -144,8 +153,9 @@ class MaximumLikelihoodFusion(FusionBlock):
             raise FusionError(f"backend 'c' handles max_grid <= {MAX_GRID}, got {self.max_grid}; "
                               f"use backend='numpy'")
         opts = RtOpts(self.flat_tol, self.grid_spacing, self.tie_margin, HALF_CHI2_95, _SCREEN_SLACK,
-                      self.max_grid, self.newton_steps, self.crossing_steps, _FLAT_STEPS, int(self.interval))
-        self._kernel = Kernel(self, "rt_ml_solve", opts, 4)
+                      self.max_grid, self.newton_steps, self.crossing_steps, _FLAT_STEPS, int(self.interval),
+                      SCREENS.index(self.screen))
+        self._kernel = Kernel(self, "rt_ml_solve", opts, 4, bounds=self.screen == "bounds")
         self._one_gated = self._kernel.one_gated
 
     # ------------------------------------------------------------------ grid size
