@@ -29,6 +29,8 @@ typedef struct {
      * st[lev * nb + j] = max of d2 over blocks j .. j + 2^lev - 1 (NULL: the block has no bound tables) */
     const double *st;
     int64_t nb;
+    /* screen="bounds": l, d1, d2 interleaved, 4 doubles a node (l, d1, d2, 0): one cache line per lookup */
+    const double *ldd;
 } rt_tab;
 
 typedef struct {
@@ -328,31 +330,53 @@ static int certify(const item *it, int m, double a, double b, double sg, int dep
     return np < 0 ? -1 : certify(it, m, c, b, sg, depth - 1, pa, pb, ps, np);
 }
 
-/* v3 on a piece of sign sg: the one-sided derivative at w = 0 (v3 gives a magnitude sensor none there) */
-static void v3s(const item *it, int m, double w, double sg, double *pv, double *pg, double *pc) {
+/* v3 on a piece of sign sg, from the interleaved nodes (the same arithmetic as v3, so the same values
+ * for w != 0): at w = 0 the one-sided derivative (v3 gives a magnitude sensor none there).  sg = 0: v3. */
+static inline void v3s(const item *it, int m, double w, double sg, double *pv, double *pg, double *pc) {
     double tv = 0, tg = 0, tc = 0;
     for (int i = 0; i < m; i++) {
         const rt_tab *t = it[i].t;
-        double hw = it[i].mag ? sg * w : w;
+        double s_ = it[i].mag ? (sg != 0.0 ? sg : (w > 0 ? 1.0 : (w < 0 ? -1.0 : 0.0))) : 1.0;
+        double hw = it[i].mag ? (sg != 0.0 ? sg * w : fabs(w)) : w;
         double u = it[i].a - hw * it[i].b;
         int64_t k = clampk(u, t->kmax);
+        const double *nd = t->ldd + 4 * k;
         double tt = (u - 0.5 - (double)k) * t->delta;
-        double c = t->d2[k];
-        double g = t->d1[k] + tt * c;
-        tv += t->l[k] + tt * (g - 0.5 * tt * c);
+        double c = nd[2];
+        double g = nd[1] + tt * c;
+        tv += nd[0] + tt * (g - 0.5 * tt * c);
         g *= it[i].inv_s;
-        if (it[i].mag) g *= sg;
+        if (it[i].mag) g *= s_;
         tg -= g;
         tc += c * it[i].inv_s * it[i].inv_s;
     }
     *pv = tv; *pg = tg; *pc = tc;
 }
 
+/* v1 from the interleaved nodes */
+static inline double v1b(const item *it, int m, double w) {
+    double tv = 0;
+    for (int i = 0; i < m; i++) {
+        const rt_tab *t = it[i].t;
+        double hw = it[i].mag ? fabs(w) : w;
+        double u = it[i].a - hw * it[i].b;
+        int64_t k = clampk(u, t->kmax);
+        const double *nd = t->ldd + 4 * k;
+        double tt = (u - 0.5 - (double)k) * t->delta;
+        tv += nd[0] + tt * (nd[1] + 0.5 * tt * nd[2]);
+    }
+    return tv;
+}
+
 /* maximum of l on a piece where l is concave: safeguarded Newton on l' in [a, b], an end when l'
- * points out of the piece there */
-static void piece_max(const item *it, int m, double a, double b, double sg, double xtol, double *px,
+ * points out of the piece there.  A Newton step shorter than BND_PRED (fraction of the sharpest feature)
+ * is taken without evaluating its end: Newton's error after it is ~ step^2 / feature (< 1e-8 features),
+ * and the value there is the quadratic model's, v - d1^2 / (2 d2). */
+#define BND_PRED 1e-4
+static void piece_max(const item *it, int m, double a, double b, double sg, double feat, double *px,
                       double *pv, double *pc) {
     double x = 0.5 * (a + b), v, d1, d2;
+    double xtol = BND_XTOL * feat, pred = BND_PRED * feat;
     int ea = 0, eb = 0; /* an end's derivative was checked (it points inwards) */
     v3s(it, m, x, sg, &v, &d1, &d2);
     for (int s = 0; s < BND_STEPS; s++) {
@@ -366,7 +390,9 @@ static void piece_max(const item *it, int m, double a, double b, double sg, doub
             break;
         }
         double xn = d2 < 0 ? x - d1 / d2 : (d1 > 0 ? INFINITY : -INFINITY);
-        if (!(a <= xn && xn <= b)) {
+        if (a <= xn && xn <= b) {
+            if (fabs(xn - x) <= pred) { v -= 0.5 * d1 * d1 / d2; x = xn; break; }
+        } else {
             /* Newton leaves the piece: try the end it points to, once; then bisect */
             if (xn > b && !eb) xn = b;
             else if (xn < a && !ea) xn = a;
@@ -386,19 +412,62 @@ static int piece_of(const double *pb, int np, double w) {
     return np - 1;
 }
 
-/* where l falls to level going from x (in piece j) towards side: each piece's superlevel set is an
- * interval, so the crossing is in the first piece whose far end is below the level */
+/* Where l falls to level from x (l(x) = vx >= level) towards the end e of a piece where l is concave:
+ * safeguarded Newton on l - level from the quadratic model's point (curvature curv), l(e) evaluated only
+ * when an iterate would pass e; *beyond = 1 (and e returned) when l(e) >= level.  A Newton step whose
+ * predicted residual, |l''| step^2 / 2, is below a tenth of the tolerance is taken without evaluating
+ * its end. */
+static double cross_concave(const item *it, int m, double x, double vx, double level, double e, int side,
+                            double curv, int64_t steps, int *beyond) {
+    double drop = vx - level;
+    drop = drop > 0 ? drop : 0.0;
+    double tol = CROSS_REL * drop;
+    double p = e, q = x; /* l(q) >= level; l(p) < level once pchk */
+    int pchk = 0;
+    *beyond = 0;
+    double z = x + side * sqrt(2.0 * drop / (-curv > 1e-300 ? -curv : 1e-300));
+    if (!((z - p) * (z - q) < 0)) {
+        if (v1b(it, m, e) >= level) { *beyond = 1; return e; }
+        pchk = 1;
+        z = 0.5 * (p + q);
+    }
+    for (int64_t s = 0; s < steps; s++) {
+        double v, d1, d2;
+        v3s(it, m, z, 0.0, &v, &d1, &d2);
+        double f = v - level;
+        if (fabs(f) <= tol) break;
+        if (f >= 0) q = z; else { p = z; pchk = 1; }
+        double zn = d1 != 0 ? z - f / d1 : NAN;
+        double lo_ = p < q ? p : q, hi_ = p < q ? q : p;
+        if (lo_ < zn && zn < hi_) {
+            if (0.5 * fabs(d2) * (zn - z) * (zn - z) <= 0.1 * tol) return zn;
+        } else {
+            if (!pchk) {
+                if (v1b(it, m, e) >= level) { *beyond = 1; return e; }
+                pchk = 1;
+            }
+            zn = 0.5 * (p + q);
+        }
+        z = zn;
+    }
+    return z;
+}
+
+/* where l falls to level going from x (in piece j, l(x) = vx) towards side: each piece's superlevel set
+ * is an interval, so the crossing is in the first piece whose far end is below the level (the bracket
+ * end when there is none, as the grid path) */
 static double cross_pieces(const item *it, int m, const double *pa, const double *pb, int np, int j, double x,
-                           double level, int side, double curv, int64_t steps) {
+                           double vx, double level, int side, double curv, int64_t steps) {
     for (;;) {
-        double end = side < 0 ? pa[j] : pb[j];
-        if (j + side < 0 || j + side >= np || v1(it, m, end) < level)
-            return cross_newton(it, m, x, level, end, side, curv, steps);
-        /* l(end) >= level: continue in the next piece from its near end */
-        double v, d1;
+        double e = side < 0 ? pa[j] : pb[j];
+        int beyond;
+        double z = cross_concave(it, m, x, vx, level, e, side, curv, steps, &beyond);
+        if (!beyond || j + side < 0 || j + side >= np) return z;
+        /* l(e) >= level: continue in the next piece from its near end */
+        double d1;
         j += side;
-        x = end;
-        v3(it, m, x, &v, &d1, &curv);
+        x = e;
+        v3s(it, m, x, 0.0, &vx, &d1, &curv);
     }
 }
 
@@ -411,7 +480,7 @@ static int solve_bounds(int n, const rt_tab *tabs, const int8_t *magv, const dou
     double fmin, cst;
     int m = setup(n, tabs, magv, feat, y, s, used, it, &fmin, &cst, &any_mag);
     if (m == 0) return -1;
-    for (int i = 0; i < m; i++) if (!it[i].t->st) return 0;
+    for (int i = 0; i < m; i++) if (!it[i].t->st || !it[i].t->ldd) return 0;
     int np = 0;
     if (any_mag && lo < 0.0 && 0.0 < hi) {
         np = certify(it, m, lo, 0.0, -1.0, BND_DEPTH, pa, pb, ps, 0);
@@ -420,34 +489,34 @@ static int solve_bounds(int n, const rt_tab *tabs, const int8_t *magv, const dou
         np = certify(it, m, lo, hi, (any_mag && hi <= 0.0) ? -1.0 : 1.0, BND_DEPTH, pa, pb, ps, 0);
     }
     if (np <= 0) return 0;
-    double xtol = BND_XTOL * fmin;
     double x = 0, lx = -INFINITY, cx = 0;
     int jx = 0;
     for (int j = 0; j < np; j++) {
         double xj, vj, cj;
-        piece_max(it, m, pa[j], pb[j], ps[j], xtol, &xj, &vj, &cj);
+        piece_max(it, m, pa[j], pb[j], ps[j], fmin, &xj, &vj, &cj);
         if (vj > lx) { x = xj; lx = vj; cx = cj; jx = j; }
     }
     /* the grid screen's step (the flat-top test is relative to it, as in solve_grid) */
     int64_t ng = grid_size(lo, hi, o->grid_spacing, fmin, 9, o->max_grid < MAXG ? o->max_grid : MAXG);
     double h = (hi - lo) / (double)(ng - 1);
-    double w = x;
+    double w = x, lw = lx;
     int64_t csteps = o->crossing_steps + 15; /* a piece end is a looser outer bracket than a screen point */
     if (sqrt(2.0 * o->flat_tol / (-cx > 1e-300 ? -cx : 1e-300)) > 0.125 * h) {
         double lev = lx - o->flat_tol;
-        w = 0.5 * (cross_pieces(it, m, pa, pb, np, jx, x, lev, -1, cx, o->flat_steps + 15)
-                   + cross_pieces(it, m, pa, pb, np, jx, x, lev, +1, cx, o->flat_steps + 15));
+        w = 0.5 * (cross_pieces(it, m, pa, pb, np, jx, x, lx, lev, -1, cx, o->flat_steps + 15)
+                   + cross_pieces(it, m, pa, pb, np, jx, x, lx, lev, +1, cx, o->flat_steps + 15));
         jx = piece_of(pb, np, w);
+        lw = v1b(it, m, w);
     }
     out[0] = w;
     if (o->interval) {
         double lev = lx - o->half_chi2;
-        out[1] = cross_pieces(it, m, pa, pb, np, jx, w, lev, -1, cx, csteps);
-        out[2] = cross_pieces(it, m, pa, pb, np, jx, w, lev, +1, cx, csteps);
+        out[1] = cross_pieces(it, m, pa, pb, np, jx, w, lw, lev, -1, cx, csteps);
+        out[2] = cross_pieces(it, m, pa, pb, np, jx, w, lw, lev, +1, cx, csteps);
     } else {
         out[1] = out[2] = NAN;
     }
-    out[3] = v1(it, m, w) + cst;
+    out[3] = lw + cst;
     return 1;
 }
 

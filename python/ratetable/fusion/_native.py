@@ -41,7 +41,7 @@ class RtTab(ctypes.Structure):
 
     _fields_ = [("x0", ctypes.c_double), ("inv_d", ctypes.c_double), ("delta", ctypes.c_double),
                 ("kmax", ctypes.c_int64), ("l", ctypes.c_void_p), ("d1", ctypes.c_void_p), ("d2", ctypes.c_void_p),
-                ("st", ctypes.c_void_p), ("nb", ctypes.c_int64)]
+                ("st", ctypes.c_void_p), ("nb", ctypes.c_int64), ("ldd", ctypes.c_void_p)]
 
 
 class RtOpts(ctypes.Structure):
@@ -55,8 +55,11 @@ class RtOpts(ctypes.Structure):
 
 #: Nodes per block of the curvature bound tables (must match BLK_SHIFT in fusion_kernel.c).
 _BLK = 16
-def curvature_bounds(table) -> np.ndarray:
-    """Sparse table of the maxima of ``table.d2`` over blocks of ``_BLK`` nodes (screen="bounds").
+def curvature_bounds(table) -> tuple[np.ndarray, np.ndarray]:
+    """The tables of ML's ``screen="bounds"``: ``(st, nodes)``.
+
+    ``st``: sparse table of the maxima of ``table.d2`` over blocks of ``_BLK`` nodes;
+    ``nodes``: ``l, d1, d2, 0`` interleaved, shape (K, 4) (one cache line per lookup).
 
     Row ``lev`` holds, at block ``j``, the maximum over blocks ``j .. j + 2**lev - 1`` (clipped at the
     end), so the maximum over any block range is the larger of two entries.  Built once per table
@@ -78,9 +81,12 @@ def curvature_bounds(table) -> np.ndarray:
         rows.append(nxt)
         span *= 2
     st = np.ascontiguousarray(np.stack(rows))
-    st.setflags(write=False)
-    object.__setattr__(table, "_curvature_bounds", st)  # a frozen dataclass: a cache, not a field
-    return st
+    nodes = np.zeros((d2.size, 4))
+    nodes[:, 0], nodes[:, 1], nodes[:, 2] = table.l, table.d1, d2
+    for a in (st, nodes):
+        a.setflags(write=False)
+    object.__setattr__(table, "_curvature_bounds", (st, nodes))  # a frozen dataclass: a cache, not a field
+    return st, nodes
 
 
 class RtPmOpts(ctypes.Structure):
@@ -166,10 +172,10 @@ class Kernel:
         tabs = (RtTab * n)()
         self._bounds = [curvature_bounds(t) for t in block.tables] if bounds else None
         for i, t in enumerate(block.tables):
-            st = self._bounds[i] if bounds else None
+            st, nodes = self._bounds[i] if bounds else (None, None)
             tabs[i] = RtTab(t.x0, t.inv_delta, t.delta, t.l.size - 1, t.l.ctypes.data, t.d1.ctypes.data,
                             t.d2.ctypes.data, None if st is None else st.ctypes.data,
-                            0 if st is None else st.shape[1])
+                            0 if st is None else st.shape[1], None if nodes is None else nodes.ctypes.data)
         self._tables = block.tables  # the node arrays must outlive the struct array
         self._tabs = tabs
         self._mag = np.ascontiguousarray(block._mag, dtype=np.int8)
