@@ -471,6 +471,100 @@ static double cross_pieces(const item *it, int m, const double *pa, const double
     }
 }
 
+/* v3 at two points at once (two independent chains: the CPU overlaps their latencies); no w = 0 sides */
+static inline void v3p(const item *it, int m, const double *w, double *pv, double *pg, double *pc) {
+    double tv0 = 0, tg0 = 0, tv1 = 0, tg1 = 0, tc0 = 0, tc1 = 0;
+    for (int i = 0; i < m; i++) {
+        const rt_tab *t = it[i].t;
+        const int mag = it[i].mag;
+        double hw0 = mag ? fabs(w[0]) : w[0], hw1 = mag ? fabs(w[1]) : w[1];
+        double u0 = it[i].a - hw0 * it[i].b, u1 = it[i].a - hw1 * it[i].b;
+        int64_t k0 = clampk(u0, t->kmax), k1 = clampk(u1, t->kmax);
+        const double *n0 = t->ldd + 4 * k0, *n1 = t->ldd + 4 * k1;
+        double t0 = (u0 - 0.5 - (double)k0) * t->delta, t1 = (u1 - 0.5 - (double)k1) * t->delta;
+        double c0 = n0[2], c1 = n1[2];
+        double g0 = n0[1] + t0 * c0, g1 = n1[1] + t1 * c1;
+        tv0 += n0[0] + t0 * (g0 - 0.5 * t0 * c0);
+        tv1 += n1[0] + t1 * (g1 - 0.5 * t1 * c1);
+        g0 *= it[i].inv_s;
+        g1 *= it[i].inv_s;
+        if (mag) {
+            g0 = w[0] > 0 ? g0 : (w[0] < 0 ? -g0 : 0.0);
+            g1 = w[1] > 0 ? g1 : (w[1] < 0 ? -g1 : 0.0);
+        }
+        tg0 -= g0;
+        tg1 -= g1;
+        double is2 = it[i].inv_s * it[i].inv_s;
+        tc0 += c0 * is2;
+        tc1 += c1 * is2;
+    }
+    pv[0] = tv0; pg[0] = tg0; pc[0] = tc0;
+    pv[1] = tv1; pg[1] = tg1; pc[1] = tc1;
+}
+
+/* cross_concave towards both sides at once (the same iteration per side, evaluations paired), from x
+ * (l(x) = vx) to the ends e[0] (left) and e[1] (right) of its piece; z[j], beyond[j] as cross_concave */
+static void cross_concave2(const item *it, int m, double x, double vx, double level, const double *e,
+                           double curv, int64_t steps, double *z, int *beyond) {
+    double drop = vx - level;
+    drop = drop > 0 ? drop : 0.0;
+    double tol = CROSS_REL * drop;
+    double r = sqrt(2.0 * drop / (-curv > 1e-300 ? -curv : 1e-300));
+    double p[2] = {e[0], e[1]}, q[2] = {x, x};
+    int pchk[2] = {0, 0}, done[2] = {0, 0};
+    beyond[0] = beyond[1] = 0;
+    for (int j = 0; j < 2; j++) {
+        z[j] = x + (j ? r : -r);
+        if (!((z[j] - p[j]) * (z[j] - q[j]) < 0)) {
+            if (v1b(it, m, e[j]) >= level) { beyond[j] = 1; done[j] = 1; z[j] = e[j]; continue; }
+            pchk[j] = 1;
+            z[j] = 0.5 * (p[j] + q[j]);
+        }
+    }
+    for (int64_t s = 0; s < steps && !(done[0] && done[1]); s++) {
+        double v[2], d1[2], d2[2];
+        v3p(it, m, z, v, d1, d2);
+        for (int j = 0; j < 2; j++) {
+            if (done[j]) continue;
+            double f = v[j] - level;
+            if (fabs(f) <= tol) { done[j] = 1; continue; }
+            if (f >= 0) q[j] = z[j]; else { p[j] = z[j]; pchk[j] = 1; }
+            double zn = d1[j] != 0 ? z[j] - f / d1[j] : NAN;
+            double lo_ = p[j] < q[j] ? p[j] : q[j], hi_ = p[j] < q[j] ? q[j] : p[j];
+            if (lo_ < zn && zn < hi_) {
+                if (0.5 * fabs(d2[j]) * (zn - z[j]) * (zn - z[j]) <= 0.1 * tol) done[j] = 1;
+            } else {
+                if (!pchk[j]) {
+                    if (v1b(it, m, e[j]) >= level) { beyond[j] = 1; done[j] = 1; z[j] = e[j]; continue; }
+                    pchk[j] = 1;
+                }
+                zn = 0.5 * (p[j] + q[j]);
+            }
+            z[j] = zn;
+        }
+    }
+}
+
+/* both crossings of level around x in piece j (l(x) = vx): paired on x's piece, followed piece by piece
+ * (cross_pieces) on a side that passes its end */
+static void cross_both(const item *it, int m, const double *pa, const double *pb, int np, int j, double x,
+                       double vx, double level, double curv, int64_t steps, double *zl, double *zr) {
+    double e[2] = {pa[j], pb[j]}, z[2];
+    int beyond[2];
+    cross_concave2(it, m, x, vx, level, e, curv, steps, z, beyond);
+    *zl = z[0];
+    *zr = z[1];
+    double v, d1, c;
+    if (beyond[0] && j > 0) {
+        v3s(it, m, e[0], 0.0, &v, &d1, &c);
+        *zl = cross_pieces(it, m, pa, pb, np, j - 1, e[0], v, level, -1, c, steps);
+    }
+    if (beyond[1] && j < np - 1) {
+        v3s(it, m, e[1], 0.0, &v, &d1, &c);
+        *zr = cross_pieces(it, m, pa, pb, np, j + 1, e[1], v, level, +1, c, steps);
+    }
+}
+
 /* One sample by screen="bounds"; returns 1 (out filled), 0 (not certified: use the grid), -1 (no data) */
 static int solve_bounds(int n, const rt_tab *tabs, const int8_t *magv, const double *feat, const rt_opts *o,
                         const double *y, const double *s, const int8_t *used, double lo, double hi, double *out) {
@@ -502,17 +596,15 @@ static int solve_bounds(int n, const rt_tab *tabs, const int8_t *magv, const dou
     double w = x, lw = lx;
     int64_t csteps = o->crossing_steps + 15; /* a piece end is a looser outer bracket than a screen point */
     if (sqrt(2.0 * o->flat_tol / (-cx > 1e-300 ? -cx : 1e-300)) > 0.125 * h) {
-        double lev = lx - o->flat_tol;
-        w = 0.5 * (cross_pieces(it, m, pa, pb, np, jx, x, lx, lev, -1, cx, o->flat_steps + 15)
-                   + cross_pieces(it, m, pa, pb, np, jx, x, lx, lev, +1, cx, o->flat_steps + 15));
+        double zl, zr;
+        cross_both(it, m, pa, pb, np, jx, x, lx, lx - o->flat_tol, cx, o->flat_steps + 15, &zl, &zr);
+        w = 0.5 * (zl + zr);
         jx = piece_of(pb, np, w);
         lw = v1b(it, m, w);
     }
     out[0] = w;
     if (o->interval) {
-        double lev = lx - o->half_chi2;
-        out[1] = cross_pieces(it, m, pa, pb, np, jx, w, lw, lev, -1, cx, csteps);
-        out[2] = cross_pieces(it, m, pa, pb, np, jx, w, lw, lev, +1, cx, csteps);
+        cross_both(it, m, pa, pb, np, jx, w, lw, lx - o->half_chi2, cx, csteps, &out[1], &out[2]);
     } else {
         out[1] = out[2] = NAN;
     }
