@@ -1,10 +1,12 @@
 """The compiled ML kernel computes what the plain-Python streaming path computes.
 
 The kernel (python/ratetable/data/fusion_kernel.c) is a translation of
-``MaximumLikelihoodFusion._solve_one``; with the same settings both must
-return the same estimate, interval and log-likelihood (floating-point
-identical operations: tolerance 1e-12 relative) on random multimodal
-problems with magnitude sensors, batch and streaming.
+``MaximumLikelihoodFusion._solve_one``; with the same settings (the grid
+screen, ``screen="exhaustive"``) both must return the same estimate, interval
+and log-likelihood (floating-point identical operations: tolerance 1e-12
+relative) on random multimodal problems with magnitude sensors, batch and
+streaming.  The kernel's default ``screen="bounds"`` is checked against the
+grid screen in tests/fusion/test_ml_screen.py.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ def test_kernel_equals_python_reference():
     n_cmp = 0
     for _ in range(25):
         sensors, _, y = random_problem(rng, 80)
-        c = MaximumLikelihoodFusion(sensors, backend="c")
+        c = MaximumLikelihoodFusion(sensors, backend="c", screen="exhaustive")
         py = MaximumLikelihoodFusion(sensors, backend="numpy", grid_spacing=c.grid_spacing)
         batch = c.fuse(y)
         for i, row in enumerate(y):

@@ -636,6 +636,21 @@ int rt_ml_solve(int64_t N, int n, const rt_tab *tabs, const int8_t *magv, const 
     return 0;
 }
 
+/* Which samples screen="bounds" solves itself (res[r] = 1; 0: the grid screen's fallback; NaN: no data):
+ * the rt_ml_solve signature, for tests and benchmarks. */
+int rt_ml_certified(int64_t N, int n, const rt_tab *tabs, const int8_t *magv, const double *feat, const void *opts,
+                    const double *y, const double *s, const int8_t *used, const double *lo, const double *hi,
+                    double *res) {
+    const rt_opts *o = (const rt_opts *)opts;
+    if (n > MAXN) return -1;
+    for (int64_t r = 0; r < N; r++) {
+        double out[4];
+        int c = solve_bounds(n, tabs, magv, feat, o, y + r * n, s + r * n, used + r * n, lo[r], hi[r], out);
+        res[r] = c < 0 ? NAN : (double)c;
+    }
+    return 0;
+}
+
 /* ------------------------------------------------------------------ posterior mean */
 typedef struct {
     double grid_spacing, fine_spacing, mass_drop;

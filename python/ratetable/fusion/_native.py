@@ -105,7 +105,7 @@ def load_kernel() -> ctypes.CDLL:
                               hint="; or build the estimator with backend='numpy'")
     lib = ctypes.CDLL(str(so))
     p = ctypes.c_void_p
-    for fn in (lib.rt_ml_solve, lib.rt_pm_solve):
+    for fn in (lib.rt_ml_solve, lib.rt_pm_solve, lib.rt_ml_certified):
         fn.argtypes = [ctypes.c_int64, ctypes.c_int, p, p, p, p, p, p, p, p, p, p]
         fn.restype = ctypes.c_int
     lib.rt_gate_fast.argtypes = [ctypes.c_int64, ctypes.c_int, p, p, p, p, p, p, p, p, p]
@@ -206,6 +206,16 @@ class Kernel:
         out = np.empty((self.n_out, m))
         self._fn(m, self.n, *self._head, y.ctypes.data, s.ctypes.data, u.ctypes.data, lo.ctypes.data,
                  hi.ctypes.data, out.ctypes.data)
+        return out
+
+    def certified(self, y, s, used, lo, hi) -> np.ndarray:
+        """ML with ``screen="bounds"``: which samples the bounds solve (1.0), which fall back to the grid
+        screen (0.0); NaN: no data."""
+        m = y.shape[0]
+        out = np.empty(m)
+        args = [np.ascontiguousarray(a, dtype=t) for a, t in ((y, float), (s, float), (used, np.int8), (lo, float),
+                                                               (hi, float))]
+        load_kernel().rt_ml_certified(m, self.n, *self._head, *(a.ctypes.data for a in args), out.ctypes.data)
         return out
 
     def one_gated(self, y, s) -> tuple | None:

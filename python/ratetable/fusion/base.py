@@ -133,14 +133,18 @@ class FusionBlock:
         s = self._scales(scales, y.shape)
         if y.shape[0] <= self.chunk:
             return self._fuse_chunk(y, s)
-        # chunks that stay in the CPU cache are several times faster than one big pass
-        parts = [self._fuse_chunk(y[i:i + self.chunk], s[i:i + self.chunk]) for i in range(0, y.shape[0], self.chunk)]
-        cat = lambda name: np.concatenate([getattr(p, name) for p in parts])  # noqa: E731
-        extra = {k: np.concatenate([p.extra[k] for p in parts]) for k in parts[0].extra}
-        return BatchEstimate(cat("w"), cat("lo"), cat("hi"), cat("loglik"), cat("status"), cat("residual"),
-                             cat("flags"), self.names, self.method, extra)
+        # chunks that stay in the CPU cache are several times faster than one big pass; each writes its
+        # rows of the outputs (no concatenation)
+        m = y.shape[0]
+        out = BatchEstimate(np.empty(m), np.empty(m), np.empty(m), np.empty(m), np.empty(y.shape, np.int8),
+                            np.empty(y.shape), np.empty(m, np.int8), self.names, self.method, {})
+        for i in range(0, m, self.chunk):
+            self._fuse_chunk(y[i:i + self.chunk], s[i:i + self.chunk], out, i)
+        return out
 
-    def _fuse_chunk(self, y: np.ndarray, s: np.ndarray) -> BatchEstimate:
+    def _fuse_chunk(self, y: np.ndarray, s: np.ndarray, out: BatchEstimate | None = None,
+                    at: int = 0) -> BatchEstimate:
+        """Fuse one chunk; into rows ``at:at + len(y)`` of ``out`` when given (then ``out`` is returned)."""
         m = y.shape[0]
         valid = np.isfinite(y)
         if self._degraded.any():
@@ -149,31 +153,46 @@ class FusionBlock:
         yv = y if all_valid else np.where(valid, y, 0.0)
         used, amb, lo, hi = gate_batch(yv, s, valid, self._a, self._b, self._mag,
                                        native=self.backend == "c")
+        rows = slice(at, at + m)
         # status codes: USED (0) unless missing, degraded or gated
-        status = np.zeros(y.shape, np.int8)
-        flags = np.zeros(m, np.int8)
+        if out is None:
+            status, flags = np.zeros(y.shape, np.int8), np.zeros(m, np.int8)
+        else:
+            status, flags = out.status[rows], out.flags[rows]
+            status.fill(0)
+            flags.fill(0)
+        all_used = bool(used.all())
         if not all_valid:
             miss = ~np.isfinite(y)
             miss[:, self._degraded] = False
             status[miss] = MISSING
             status[:, self._degraded] = DEGRADED
             flags[miss.any(axis=1)] |= FLAG_MISSING
-        gated = valid & ~used
-        if gated.any():
-            status[gated] = GATED
-            flags[gated.any(axis=1)] |= FLAG_GATED
+        if not all_used:
+            gated = valid & ~used
+            if gated.any():
+                status[gated] = GATED
+                flags[gated.any(axis=1)] |= FLAG_GATED
         flags[amb] |= FLAG_AMBIGUOUS
-        any_used = used.any(axis=1)
-        if self._mag.any():
-            only_mag = any_used & ~np.any(used & ~self._mag[None, :], axis=1)
-            flags[only_mag] |= FLAG_AMBIGUOUS
-        solve = any_used & ~amb
-        flags[~solve] |= np.where(amb[~solve], 0, FLAG_NO_DATA).astype(np.int8)
+        if all_used:
+            # the usual case: every reading used (no per-row reductions)
+            if self._flags_all_used:
+                flags |= self._flags_all_used
+            solve = None if not amb.any() else ~amb
+        else:
+            any_used = used.any(axis=1)
+            if self._mag.any():
+                only_mag = any_used & ~np.any(used & ~self._mag[None, :], axis=1)
+                flags[only_mag] |= FLAG_AMBIGUOUS
+            solve = any_used & ~amb
+            flags[~solve] |= np.where(amb[~solve], 0, FLAG_NO_DATA).astype(np.int8)
+            if solve.all():
+                solve = None
         extra = {}
-        if solve.all():
+        if solve is None:
             # the usual case: no row selection (fancy indexing would copy every (N, n) array)
             # unused readings (NaN, inf, gated) must not reach the solvers: 0 * NaN is NaN in masked sums
-            yu = yv if used.all() else np.where(used, y, 0.0)
+            yu = yv if all_used else np.where(used, y, 0.0)
             r = self._solve_batch(yu, s, used, lo, hi)
             w, wlo, whi, ll = (np.asarray(v, dtype=float) for v in r[:4])
             extra = dict(r[4]) if len(r) > 4 else {}
@@ -187,8 +206,20 @@ class FusionBlock:
                 w[idx], wlo[idx], whi[idx], ll[idx] = r[:4]
                 for k, v in (r[4] if len(r) > 4 else {}).items():
                     extra.setdefault(k, np.full(m, np.nan))[idx] = v
-        hw = np.where(self._mag[None, :], np.abs(w)[:, None], w[:, None])
-        return BatchEstimate(w, wlo, whi, ll, status, y - hw, flags, self.names, self.method, extra)
+        if out is None:
+            residual = np.empty(y.shape)
+        else:
+            residual = out.residual[rows]
+            out.w[rows], out.lo[rows], out.hi[rows], out.loglik[rows] = w, wlo, whi, ll
+            for k, v in extra.items():
+                out.extra.setdefault(k, np.full(out.w.size, np.nan))[rows] = v
+        # y - h(w): rate columns y - w, magnitude columns y - |w|
+        np.subtract(y, w[:, None], out=residual)
+        if self._mag.any():
+            residual[:, self._mag] = y[:, self._mag] - np.abs(w)[:, None]
+        if out is not None:
+            return out
+        return BatchEstimate(w, wlo, whi, ll, status, residual, flags, self.names, self.method, extra)
 
     def _scales(self, scales, shape) -> np.ndarray:
         if scales is None:

@@ -158,6 +158,31 @@ class MaximumLikelihoodFusion(FusionBlock):
         self._kernel = Kernel(self, "rt_ml_solve", opts, 4, bounds=self.screen == "bounds")
         self._one_gated = self._kernel.one_gated
 
+    def certified(self, readings, scales=None) -> np.ndarray:
+        """Which samples ``screen="bounds"`` solves without the grid screen (bool, shape (N,)).
+
+        A sample is certified when its bracket splits into at most 16 pieces (each side of 0 with a
+        magnitude sensor) on each of which the curvature bound is not positive; the others take the grid
+        screen.  Rows the gate rejects or leaves without data are False.
+        """
+        from ratetable.fusion.gating import gate_batch
+
+        if self.screen != "bounds":
+            raise FusionError(f"certified() needs screen='bounds', this block has screen={self.screen!r}")
+        y = np.asarray(readings, dtype=float)
+        if y.ndim != 2 or y.shape[1] != self.n:
+            raise FusionError(f"readings must have shape (N, {self.n}) for sensors {self.names}, got {y.shape}")
+        s = self._scales(scales, y.shape)
+        valid = np.isfinite(y)
+        valid[:, self._degraded] = False
+        used, amb, lo, hi = gate_batch(np.where(valid, y, 0.0), s, valid, self._a, self._b, self._mag, native=True)
+        ok = used.any(axis=1) & ~amb
+        res = np.zeros(y.shape[0], bool)
+        if ok.any():
+            c = self._kernel.certified(np.where(used, y, 0.0)[ok], s[ok], used[ok], lo[ok], hi[ok])
+            res[ok] = c == 1.0
+        return res
+
     # ------------------------------------------------------------------ grid size
     def _grid_size(self, s, used, lo, hi) -> int:
         # spacing <= grid_spacing * min_i(feature_i * s_i) over the used sensors
