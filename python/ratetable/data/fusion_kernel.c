@@ -31,6 +31,7 @@ typedef struct {
     int64_t nb;
     /* screen="bounds": l, d1, d2 interleaved, 4 doubles a node (l, d1, d2, 0): one cache line per lookup */
     const double *ldd;
+    double gmax; /* max of d2 over the whole table */
 } rt_tab;
 
 typedef struct {
@@ -171,7 +172,7 @@ static int setup(int n, const rt_tab *tabs, const int8_t *magv, const double *fe
     for (int i = 0; i < n; i++) {
         if (!used[i]) continue;
         const rt_tab *t = &tabs[i];
-        double inv_s = 1.0 / s[i];
+        double inv_s = s[i] == 1.0 ? 1.0 : 1.0 / s[i]; /* the same number; no division in the usual case */
         it[m].a = (y[i] * inv_s - t->x0) * t->inv_d + 0.5;
         it[m].b = inv_s * t->inv_d;
         it[m].inv_s = inv_s;
@@ -307,6 +308,10 @@ static inline double d2max(const rt_tab *t, int64_t k0, int64_t k1) {
 /* upper bound of l'' on [a, b]; sg: the sign of w on the piece (magnitude sensors: |w| = sg w) */
 static double curv_bound(const item *it, int m, double a, double b, double sg) {
     double c = 0.0;
+    /* the tables' global maxima first: often enough (a sharp log-concave law beside the others) */
+    for (int i = 0; i < m; i++) c += it[i].t->gmax * it[i].inv_s * it[i].inv_s;
+    if (c <= 0.0) return c;
+    c = 0.0;
     for (int i = 0; i < m; i++) {
         const rt_tab *t = it[i].t;
         double ha = it[i].mag ? sg * a : a, hb = it[i].mag ? sg * b : b;

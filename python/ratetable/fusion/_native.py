@@ -41,7 +41,8 @@ class RtTab(ctypes.Structure):
 
     _fields_ = [("x0", ctypes.c_double), ("inv_d", ctypes.c_double), ("delta", ctypes.c_double),
                 ("kmax", ctypes.c_int64), ("l", ctypes.c_void_p), ("d1", ctypes.c_void_p), ("d2", ctypes.c_void_p),
-                ("st", ctypes.c_void_p), ("nb", ctypes.c_int64), ("ldd", ctypes.c_void_p)]
+                ("st", ctypes.c_void_p), ("nb", ctypes.c_int64), ("ldd", ctypes.c_void_p),
+                ("gmax", ctypes.c_double)]
 
 
 class RtOpts(ctypes.Structure):
@@ -175,7 +176,8 @@ class Kernel:
             st, nodes = self._bounds[i] if bounds else (None, None)
             tabs[i] = RtTab(t.x0, t.inv_delta, t.delta, t.l.size - 1, t.l.ctypes.data, t.d1.ctypes.data,
                             t.d2.ctypes.data, None if st is None else st.ctypes.data,
-                            0 if st is None else st.shape[1], None if nodes is None else nodes.ctypes.data)
+                            0 if st is None else st.shape[1], None if nodes is None else nodes.ctypes.data,
+                            float(t.d2.max()))
         self._tables = block.tables  # the node arrays must outlive the struct array
         self._tabs = tabs
         self._mag = np.ascontiguousarray(block._mag, dtype=np.int8)
