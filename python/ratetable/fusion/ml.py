@@ -17,6 +17,12 @@ from one start is not enough.  Per sample, all in array operations:
    its nearest values are a staircase whose steps, several cells wide,
    would move the best point beyond the refinement's two cells).  The best point, and the best other local maximum when it
    is within ``tie_margin`` nats, are the candidates.
+   With ``screen="bounds"`` (the C kernel's default) the grid is skipped
+   where it is not needed: per-table bounds on the curvature certify that
+   ``l`` is concave on a few pieces of the bracket (each side of 0 with a
+   magnitude sensor); each piece's maximum is then found by safeguarded
+   Newton and the level crossings below are followed piece by piece.
+   Samples without such a certificate take the grid (docs/fusion.md §2).
 3. **Refine.** Safeguarded Newton on ``l'`` within two grid cells of
    each candidate (bisection when a step leaves the cell or the curvature
    is not negative); the better refined candidate wins.  With a magnitude
@@ -105,6 +111,16 @@ class MaximumLikelihoodFusion(FusionBlock):
         streaming algorithm below in C) for batch and streaming; ``"numpy"``:
         the vectorised batch and plain-Python streaming code of this module
         (the reference; no compiler needed).
+    screen : {"bounds", "exhaustive"}, optional
+        How the C kernel finds the global maximum (batch, streaming and the
+        loop's one-call path alike).  ``"bounds"`` (default with ``"c"``):
+        certified-concave pieces from per-table curvature bounds, the grid
+        screen only for samples it cannot certify; 4-5x faster on the bench
+        workload, within the tolerances of tests/fusion/test_ml_screen.py
+        of the grid (never a maximum lower by more than 1e-6 nats; the same
+        maximum within 1e-3 sharpest features).  ``"exhaustive"``: the grid
+        screen for every sample (the reference; the numpy backend's only
+        screen).
     """
 
     method = "ml"
