@@ -156,3 +156,21 @@ def test_screen_is_checked():
     with pytest.raises(FusionError, match="needs backend='c'"):
         MaximumLikelihoodFusion(sensors, screen="bounds", backend="numpy")
     assert MaximumLikelihoodFusion(sensors, backend="numpy").screen == "exhaustive"
+
+
+def test_one_call_chunks_equal_the_row_path():
+    """``fuse``'s one-call path for chunks of valid readings (gate, solve, residuals in C) against the
+    general row path (numpy gate bookkeeping, then the solve): the same bits, with inconsistent readings
+    (full gate for those rows) and missing ones (the whole chunk on the row path) mixed in."""
+    rng = np.random.default_rng(6)
+    for k in range(20):
+        sensors, y = _random(rng)
+        y[::13, 0] += 1e3
+        if k % 4 == 0:
+            y[7::50, -1] = np.nan
+        fast, rows = MaximumLikelihoodFusion(sensors), MaximumLikelihoodFusion(sensors)
+        assert fast._fuse_valid is not None
+        rows._fuse_valid = None  # the general path only
+        a, b = fast.fuse(y), rows.fuse(y)
+        for name in ("w", "lo", "hi", "loglik", "status", "residual", "flags"):
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)

@@ -106,6 +106,9 @@ class FusionBlock:
         self._flags_all_used = FLAG_AMBIGUOUS if all(self._mag_l) else 0
         #: A C-backend subclass's ``Kernel.one_gated`` (fast gate and solve in one call), else None.
         self._one_gated = None
+        #: A C-backend subclass's batch of the same for chunks whose readings are all valid
+        #: (``Kernel.fuse_valid``: no extra outputs), else None.
+        self._fuse_valid = None
         #: Feature scale of each law [rad/s] (width of its sharpest detail).
         self.features = np.array([t.feature for t in self.tables])
 
@@ -145,6 +148,32 @@ class FusionBlock:
     def _fuse_chunk(self, y: np.ndarray, s: np.ndarray, out: BatchEstimate | None = None,
                     at: int = 0) -> BatchEstimate:
         """Fuse one chunk; into rows ``at:at + len(y)`` of ``out`` when given (then ``out`` is returned)."""
+        m = y.shape[0]
+        if self._fuse_valid is None or self._any_degraded or m == 0 or not np.isfinite(y).all():
+            return self._fuse_rows(y, s, out, at)
+        # the usual chunk: every reading valid; gate, solve and residuals in one compiled call, the rows
+        # whose readings do not share a point through the full gate
+        if out is None:
+            out = BatchEstimate(np.empty(m), np.empty(m), np.empty(m), np.empty(m), np.empty(y.shape, np.int8),
+                                np.empty(y.shape), np.empty(m, np.int8), self.names, self.method, {})
+            at = 0
+        rows = slice(at, at + m)
+        res = np.empty((4, m))
+        ok = self._fuse_valid(y, s, res, out.residual[rows])
+        out.w[rows], out.lo[rows], out.hi[rows], out.loglik[rows] = res
+        out.status[rows] = 0
+        out.flags[rows] = self._flags_all_used
+        if not ok.all():
+            bad = np.flatnonzero(~ok)
+            part = self._fuse_rows(y[bad], s[bad])
+            idx = bad + at
+            for name in ("w", "lo", "hi", "loglik", "status", "residual", "flags"):
+                getattr(out, name)[idx] = getattr(part, name)
+        return out
+
+    def _fuse_rows(self, y: np.ndarray, s: np.ndarray, out: BatchEstimate | None = None,
+                   at: int = 0) -> BatchEstimate:
+        """:meth:`_fuse_chunk` for any rows (missing, degraded, inconsistent readings)."""
         m = y.shape[0]
         valid = np.isfinite(y)
         if self._degraded.any():

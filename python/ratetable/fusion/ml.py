@@ -173,6 +173,7 @@ class MaximumLikelihoodFusion(FusionBlock):
                       SCREENS.index(self.screen))
         self._kernel = Kernel(self, "rt_ml_solve", opts, 4, bounds=self.screen == "bounds")
         self._one_gated = self._kernel.one_gated
+        self._fuse_valid = self._kernel.fuse_valid
 
     def certified(self, readings, scales=None) -> np.ndarray:
         """Which samples ``screen="bounds"`` solves without the grid screen (bool, shape (N,)).
