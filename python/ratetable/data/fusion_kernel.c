@@ -8,15 +8,19 @@
  * on the two best local maxima, the w = 0 cusp candidate of magnitude
  * sensors, the flat-top midpoint, the likelihood interval.  The Python
  * scalar path is the reference; tests/fusion/test_kernels.py checks that
- * both give the same numbers.
+ * both give the same numbers with rt_opts.screen = 0 ("exhaustive").  With
+ * screen = 1 ("bounds", the default) a sample whose log-likelihood is
+ * certified concave on a few pieces of its bracket skips the grid
+ * (solve_bounds, below; tests/fusion/test_ml_screen.py states the tolerances).
+ * rt_ml_fuse_valid: gate, solve and residuals of fuse()'s all-valid chunks.
  *
  * rt_pm_solve: PosteriorMeanFusion._solve_batch for one sample at a time
  * (screen, mass hull, trapezoid rule, central interval), with the grid sizes
  * of that sample (the numpy batch sizes a whole chunk by its finest sample).
  *
  * Lives in ratetable/data/ so that it ships in the wheel (package data);
- * built by ratetable.fusion._native.  Both entry points share one signature:
- * out is (n_out, N) row-major.
+ * built by ratetable.fusion._native.  rt_ml_solve, rt_pm_solve and rt_ml_certified share one
+ * signature: out is (n_out, N) row-major.
  */
 #include <math.h>
 #include <stdint.h>
