@@ -27,7 +27,7 @@ import numpy as np
 from ratetable._native import build_shared_library
 from ratetable.errors import FusionError
 
-__all__ = ["RtTab", "RtOpts", "RtPmOpts", "Kernel", "load_kernel", "gate_fast", "MAX_SENSORS", "MAX_GRID", "MAX_FINE"]
+__all__ = ["RtTab", "RtOpts", "curvature_bounds", "RtPmOpts", "Kernel", "load_kernel", "gate_fast", "MAX_SENSORS", "MAX_GRID", "MAX_FINE"]
 
 #: Capacities of the kernel (must match fusion_kernel.c).
 MAX_SENSORS = 32
@@ -40,7 +40,9 @@ class RtTab(ctypes.Structure):
     """ctypes mirror of ``rt_tab``."""
 
     _fields_ = [("x0", ctypes.c_double), ("inv_d", ctypes.c_double), ("delta", ctypes.c_double),
-                ("kmax", ctypes.c_int64), ("l", ctypes.c_void_p), ("d1", ctypes.c_void_p), ("d2", ctypes.c_void_p)]
+                ("kmax", ctypes.c_int64), ("l", ctypes.c_void_p), ("d1", ctypes.c_void_p), ("d2", ctypes.c_void_p),
+                ("st", ctypes.c_void_p), ("nb", ctypes.c_int64), ("ldd", ctypes.c_void_p),
+                ("gmax", ctypes.c_double)]
 
 
 class RtOpts(ctypes.Structure):
@@ -49,7 +51,43 @@ class RtOpts(ctypes.Structure):
     _fields_ = [("flat_tol", ctypes.c_double), ("grid_spacing", ctypes.c_double), ("tie_margin", ctypes.c_double),
                 ("half_chi2", ctypes.c_double), ("screen_slack", ctypes.c_double), ("max_grid", ctypes.c_int64),
                 ("newton_steps", ctypes.c_int64), ("crossing_steps", ctypes.c_int64),
-                ("flat_steps", ctypes.c_int64), ("interval", ctypes.c_int64)]
+                ("flat_steps", ctypes.c_int64), ("interval", ctypes.c_int64), ("screen", ctypes.c_int64)]
+
+
+#: Nodes per block of the curvature bound tables (must match BLK_SHIFT in fusion_kernel.c).
+_BLK = 16
+def curvature_bounds(table) -> tuple[np.ndarray, np.ndarray]:
+    """The tables of ML's ``screen="bounds"``: ``(st, nodes)``.
+
+    ``st``: sparse table of the maxima of ``table.d2`` over blocks of ``_BLK`` nodes;
+    ``nodes``: ``l, d1, d2, 0`` interleaved, shape (K, 4) (one cache line per lookup).
+
+    Row ``lev`` holds, at block ``j``, the maximum over blocks ``j .. j + 2**lev - 1`` (clipped at the
+    end), so the maximum over any block range is the larger of two entries.  Built once per table
+    (kept on the table: tables are shared between blocks).
+    """
+    hit = getattr(table, "_curvature_bounds", None)
+    if hit is not None:
+        return hit
+    d2 = table.d2
+    nb = -(-d2.size // _BLK)
+    pad = np.full(nb * _BLK, -np.inf)
+    pad[:d2.size] = d2
+    rows = [pad.reshape(nb, _BLK).max(axis=1)]
+    span = 1
+    while 2 * span <= nb:
+        prev = rows[-1]
+        nxt = prev.copy()
+        nxt[:nb - span] = np.maximum(prev[:nb - span], prev[span:])
+        rows.append(nxt)
+        span *= 2
+    st = np.ascontiguousarray(np.stack(rows))
+    nodes = np.zeros((d2.size, 4))
+    nodes[:, 0], nodes[:, 1], nodes[:, 2] = table.l, table.d1, d2
+    for a in (st, nodes):
+        a.setflags(write=False)
+    object.__setattr__(table, "_curvature_bounds", (st, nodes))  # a frozen dataclass: a cache, not a field
+    return st, nodes
 
 
 class RtPmOpts(ctypes.Structure):
@@ -68,9 +106,11 @@ def load_kernel() -> ctypes.CDLL:
                               hint="; or build the estimator with backend='numpy'")
     lib = ctypes.CDLL(str(so))
     p = ctypes.c_void_p
-    for fn in (lib.rt_ml_solve, lib.rt_pm_solve):
+    for fn in (lib.rt_ml_solve, lib.rt_pm_solve, lib.rt_ml_certified):
         fn.argtypes = [ctypes.c_int64, ctypes.c_int, p, p, p, p, p, p, p, p, p, p]
         fn.restype = ctypes.c_int
+    lib.rt_ml_fuse_valid.argtypes = [ctypes.c_int64, ctypes.c_int] + [p] * 11
+    lib.rt_ml_fuse_valid.restype = ctypes.c_int
     lib.rt_gate_fast.argtypes = [ctypes.c_int64, ctypes.c_int, p, p, p, p, p, p, p, p, p]
     lib.rt_gate_fast.restype = ctypes.c_int
     lib._so_path = str(so)
@@ -120,9 +160,11 @@ class Kernel:
         ``RtOpts`` or ``RtPmOpts``.
     n_out : int
         Outputs per sample (4 for ML: w, lo, hi, loglik; 5 for PM: + sd).
+    bounds : bool
+        Build the tables' curvature bounds (:func:`curvature_bounds`, for ML's ``screen="bounds"``).
     """
 
-    def __init__(self, block, entry: str, opts, n_out: int) -> None:
+    def __init__(self, block, entry: str, opts, n_out: int, bounds: bool = False) -> None:
         if block.n > MAX_SENSORS:
             raise FusionError(f"backend 'c' handles at most {MAX_SENSORS} sensors, got {block.n}; "
                               f"use backend='numpy'")
@@ -131,9 +173,13 @@ class Kernel:
         n = self.n = block.n
         self.n_out = n_out
         tabs = (RtTab * n)()
+        self._bounds = [curvature_bounds(t) for t in block.tables] if bounds else None
         for i, t in enumerate(block.tables):
+            st, nodes = self._bounds[i] if bounds else (None, None)
             tabs[i] = RtTab(t.x0, t.inv_delta, t.delta, t.l.size - 1, t.l.ctypes.data, t.d1.ctypes.data,
-                            t.d2.ctypes.data)
+                            t.d2.ctypes.data, None if st is None else st.ctypes.data,
+                            0 if st is None else st.shape[1], None if nodes is None else nodes.ctypes.data,
+                            float(t.d2.max()))
         self._tables = block.tables  # the node arrays must outlive the struct array
         self._tabs = tabs
         self._mag = np.ascontiguousarray(block._mag, dtype=np.int8)
@@ -164,6 +210,29 @@ class Kernel:
         out = np.empty((self.n_out, m))
         self._fn(m, self.n, *self._head, y.ctypes.data, s.ctypes.data, u.ctypes.data, lo.ctypes.data,
                  hi.ctypes.data, out.ctypes.data)
+        return out
+
+    def fuse_valid(self, y, s, res, resid) -> np.ndarray:
+        """ML rows whose readings are all valid: gate fast path, solve and residuals in one call
+        (``rt_ml_fuse_valid``).  Fills ``res`` (4, N) and ``resid`` (N, n), both C-contiguous, where the
+        readings share a point; returns that mask (the other rows need the full gate)."""
+        m = y.shape[0]
+        y = np.ascontiguousarray(y, dtype=float)
+        s = np.ascontiguousarray(s, dtype=float)
+        ok = np.empty(m, np.int8)
+        load_kernel().rt_ml_fuse_valid(m, self.n, *self._head, ctypes.c_void_p(ctypes.addressof(self._ga)),
+                                       ctypes.c_void_p(ctypes.addressof(self._gb)), y.ctypes.data, s.ctypes.data,
+                                       ok.ctypes.data, res.ctypes.data, resid.ctypes.data)
+        return ok.view(bool)
+
+    def certified(self, y, s, used, lo, hi) -> np.ndarray:
+        """ML with ``screen="bounds"``: which samples the bounds solve (1.0), which fall back to the grid
+        screen (0.0); NaN: no data."""
+        m = y.shape[0]
+        out = np.empty(m)
+        args = [np.ascontiguousarray(a, dtype=t) for a, t in ((y, float), (s, float), (used, np.int8), (lo, float),
+                                                               (hi, float))]
+        load_kernel().rt_ml_certified(m, self.n, *self._head, *(a.ctypes.data for a in args), out.ctypes.data)
         return out
 
     def one_gated(self, y, s) -> tuple | None:

@@ -17,6 +17,12 @@ from one start is not enough.  Per sample, all in array operations:
    its nearest values are a staircase whose steps, several cells wide,
    would move the best point beyond the refinement's two cells).  The best point, and the best other local maximum when it
    is within ``tie_margin`` nats, are the candidates.
+   With ``screen="bounds"`` (the C kernel's default) the grid is skipped
+   where it is not needed: per-table bounds on the curvature certify that
+   ``l`` is concave on a few pieces of the bracket (each side of 0 with a
+   magnitude sensor); each piece's maximum is then found by safeguarded
+   Newton and the level crossings below are followed piece by piece.
+   Samples without such a certificate take the grid (docs/fusion.md §2).
 3. **Refine.** Safeguarded Newton on ``l'`` within two grid cells of
    each candidate (bisection when a step leaves the cell or the curvature
    is not negative); the better refined candidate wins.  With a magnitude
@@ -61,6 +67,8 @@ _CROSS_REL = 1e-6
 #: Default screening spacing of the C kernel and of the numpy backend [feature scales] (see ``grid_spacing``).
 _C_SPACING = 0.25
 _NUMPY_SPACING = 0.5
+#: Screens of the C kernel (index = the kernel's ``rt_opts.screen``): the grid, or certified-concave pieces.
+SCREENS = ("exhaustive", "bounds")
 #: Streaming path: screens of at most this many (point, sensor) evaluations run in plain Python.
 _PY_SCREEN = 512
 
@@ -103,6 +111,16 @@ class MaximumLikelihoodFusion(FusionBlock):
         streaming algorithm below in C) for batch and streaming; ``"numpy"``:
         the vectorised batch and plain-Python streaming code of this module
         (the reference; no compiler needed).
+    screen : {"bounds", "exhaustive"}, optional
+        How the C kernel finds the global maximum (batch, streaming and the
+        loop's one-call path alike).  ``"bounds"`` (default with ``"c"``):
+        certified-concave pieces from per-table curvature bounds, the grid
+        screen only for samples it cannot certify; 4-5x faster on the bench
+        workload, within the tolerances of tests/fusion/test_ml_screen.py
+        of the grid (never a maximum lower by more than 1e-6 nats; the same
+        maximum within 1e-3 sharpest features).  ``"exhaustive"``: the grid
+        screen for every sample (the reference; the numpy backend's only
+        screen).
     """
 
     method = "ml"
@@ -110,7 +128,7 @@ class MaximumLikelihoodFusion(FusionBlock):
     def __init__(self, sensors, *, gate: float = D["gate"], flat_tol: float = D["flat_tol"],
                  grid_spacing: float | None = None, max_grid: int = D["max_grid"], tie_margin: float = D["tie_margin"],
                  newton_steps: int = D["newton_steps"], crossing_steps: int = D["crossing_steps"],
-                 interval: bool = D["interval"], backend: str = D["backend"]):
+                 interval: bool = D["interval"], backend: str = D["backend"], screen: str | None = None):
         super().__init__(sensors, gate=gate)
         if not flat_tol > 0:
             raise FusionError(f"flat_tol must be > 0, got {flat_tol!r}")
@@ -129,6 +147,13 @@ class MaximumLikelihoodFusion(FusionBlock):
         if backend not in ("c", "numpy"):
             raise FusionError(f"backend must be 'c' or 'numpy', got {backend!r}")
         self.backend = backend
+        if screen is None:
+            screen = "bounds" if backend == "c" else "exhaustive"
+        if screen not in SCREENS:
+            raise FusionError(f"screen must be one of {SCREENS}, got {screen!r}")
+        if screen == "bounds" and backend != "c":
+            raise FusionError("screen='bounds' needs backend='c' (the numpy backend screens exhaustively)")
+        self.screen = screen
         if backend == "c":
             self._init_kernel()
         else:
@@ -144,9 +169,36 @@ class MaximumLikelihoodFusion(FusionBlock):
             raise FusionError(f"backend 'c' handles max_grid <= {MAX_GRID}, got {self.max_grid}; "
                               f"use backend='numpy'")
         opts = RtOpts(self.flat_tol, self.grid_spacing, self.tie_margin, HALF_CHI2_95, _SCREEN_SLACK,
-                      self.max_grid, self.newton_steps, self.crossing_steps, _FLAT_STEPS, int(self.interval))
-        self._kernel = Kernel(self, "rt_ml_solve", opts, 4)
+                      self.max_grid, self.newton_steps, self.crossing_steps, _FLAT_STEPS, int(self.interval),
+                      SCREENS.index(self.screen))
+        self._kernel = Kernel(self, "rt_ml_solve", opts, 4, bounds=self.screen == "bounds")
         self._one_gated = self._kernel.one_gated
+        self._fuse_valid = self._kernel.fuse_valid
+
+    def certified(self, readings, scales=None) -> np.ndarray:
+        """Which samples ``screen="bounds"`` solves without the grid screen (bool, shape (N,)).
+
+        A sample is certified when its bracket splits into at most 16 pieces (each side of 0 with a
+        magnitude sensor) on each of which the curvature bound is not positive; the others take the grid
+        screen.  Rows the gate rejects or leaves without data are False.
+        """
+        from ratetable.fusion.gating import gate_batch
+
+        if self.screen != "bounds":
+            raise FusionError(f"certified() needs screen='bounds', this block has screen={self.screen!r}")
+        y = np.asarray(readings, dtype=float)
+        if y.ndim != 2 or y.shape[1] != self.n:
+            raise FusionError(f"readings must have shape (N, {self.n}) for sensors {self.names}, got {y.shape}")
+        s = self._scales(scales, y.shape)
+        valid = np.isfinite(y)
+        valid[:, self._degraded] = False
+        used, amb, lo, hi = gate_batch(np.where(valid, y, 0.0), s, valid, self._a, self._b, self._mag, native=True)
+        ok = used.any(axis=1) & ~amb
+        res = np.zeros(y.shape[0], bool)
+        if ok.any():
+            c = self._kernel.certified(np.where(used, y, 0.0)[ok], s[ok], used[ok], lo[ok], hi[ok])
+            res[ok] = c == 1.0
+        return res
 
     # ------------------------------------------------------------------ grid size
     def _grid_size(self, s, used, lo, hi) -> int:
