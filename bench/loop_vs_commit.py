@@ -2,7 +2,10 @@
 
 Each round runs one subprocess per tree, alternating which goes first; each
 subprocess times the same 10 s PI loop at 1 kHz on the true rate (ideal
-sensors), best of ``--repeat`` in-process, on the same FMU file.  The figure
+sensors), best of ``--repeat`` in-process, on the same FMU file.  Each tree
+runs its default path: in this one the built-in PI runs compiled with the
+plant (docs/closed_loop.md "Compiled built-in laws"); c9f749a ran it in
+Python per period.  The figure
 is the per-round ratio of loop speeds (this tree / other), whose median and
 range are printed: on a shared machine a ratio of neighbours in time is far
 steadier than either speed.  Run::
@@ -93,8 +96,10 @@ def main(argv=None) -> int:
         print(f"\nrk4-c loop, 10 s at 1 kHz, PI on w: this / {args.commit} = median {statistics.median(ratios):.3f} "
               f"(range {min(ratios):.3f}-{max(ratios):.3f}, {args.rounds} interleaved rounds); "
               f"this {statistics.median(ours):,.0f} steps/s, {args.commit} {statistics.median(theirs):,.0f} steps/s")
-        figure(f"rk4-c loop this / {args.commit} (interleaved subprocesses, median)", round(statistics.median(ratios), 3),
-               "x", note=f"range {min(ratios):.3f}-{max(ratios):.3f}")
+        med = statistics.median(ratios)
+        figure(f"rk4-c loop this / {args.commit} (interleaved subprocesses, median)", round(med, 3), "x",
+               target=">= 3 (issue 20, vs c9f749a)", met=med >= 3 if args.commit == "c9f749a" else None,
+               note=f"range {min(ratios):.3f}-{max(ratios):.3f}; this tree runs the compiled law path (its default)")
     finally:
         subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(other)], check=False)
         shutil.rmtree(tmp, ignore_errors=True)
