@@ -42,10 +42,14 @@ at the end nodes only, by a jump within the first and last interval; with
 ``w, a, j`` given at both ends ``int (dj/dt)^2 dt`` has the quintic
 smoothstep as its (kinematic) optimum, whose jerk goes to zero smoothly.
 
-IPOPT through ``Opti`` with ``expand=True``, printing suppressed.  One problem
-is built per ``(kind, N, n_sub, finite limits, plant parameters)`` and cached;
-limits, boundary values, scales and ``T`` are Opti parameters, so later solves
-reuse the expanded problem.  Successful solutions are stored with a key (the
+IPOPT through ``nlpsol``, printing suppressed, on an MX graph of mapped SX
+functions (one interval, one node: built in about a second for any ``N``; the
+expanded ``Opti`` problem took 30-90 s per size), run in CasADi's virtual
+machine until its C code is compiled, once per problem structure and cached
+across processes (:mod:`ratetable.profiles.ocp_cache`).  One problem is built
+per ``(kind, N, n_sub, finite limits, plant parameters)`` and cached; limits,
+boundary values, scales and ``T`` are NLP parameters, so later solves reuse
+it.  Successful solutions are stored with a key (the
 normalised boundary values); a warm start begins at the stored solution
 nearest to the new request, primal and dual, in scaled variables (so the
 neighbour's shape is stretched onto the new request's boundary values).
@@ -61,6 +65,7 @@ import casadi as ca
 import numpy as np
 
 from ratetable.profiles.limits import LIMIT_NAMES, Limits
+from ratetable.profiles.ocp_cache import get_solver
 from ratetable.profiles.symbolic import SymbolicPlant
 
 __all__ = ["ShootingProblem", "OcpResult", "get_problem", "SUBSTEPS_PER_TAU", "substeps_for",
@@ -71,9 +76,8 @@ SUBSTEPS_PER_TAU = 1.0
 #: IPOPT options (quiet; tolerances of the scaled problem).
 IPOPT_OPTIONS = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False, "ipopt.tol": 1e-8,
                  "ipopt.acceptable_tol": 1e-6, "ipopt.acceptable_iter": 5, "ipopt.max_iter": 500,
-                 "ipopt.mu_strategy": "adaptive", "expand": True}
-#: IPOPT warm-start options, used for every solve: changing options rebuilds the solver (seconds of
-#: expansion), and a cold start from the hand guess with zero multipliers converges as well under them.
+                 "ipopt.mu_strategy": "adaptive"}
+#: IPOPT warm-start options, used for every solve: changing options rebuilds the solver, and a cold start from the hand guess with zero multipliers converges as well under them.
 WARM_OPTIONS = {"ipopt.warm_start_init_point": "yes", "ipopt.warm_start_bound_push": 1e-6,
                 "ipopt.warm_start_mult_bound_push": 1e-6, "ipopt.mu_init": 1e-4}
 
@@ -177,12 +181,33 @@ class OcpResult:
                 "rate": float(np.max(np.abs(self.x[1])))}
 
 
+def _node_function(plant: SymbolicPlant) -> ca.Function:
+    """``node(x, v) -> (a, j)`` at the plant's parameters, folded in as constants.
+
+    Folding matters twice: CasADi simplifies ``1/J``, ``pow(., 1/8)`` and the like, and without it the
+    derivatives of ``pow(x, p)`` with a symbolic exponent evaluate ``0 * log(0)`` = NaN at rest.
+    """
+    x = ca.SX.sym("x", 3)
+    v = ca.SX.sym("v")
+    P = ca.DM(plant.p)
+    return ca.Function("node", [x, v], [plant.accel(x, P), plant.jerk(x, v, P)], ["x", "v"], ["a", "j"])
+
+
 class ShootingProblem:
-    """One Opti problem: ``kind`` 'min_time' or 'min_jerk', ``N`` intervals, ``n_sub`` substeps.
+    """One NLP: ``kind`` 'min_time' or 'min_jerk', ``N`` intervals, ``n_sub`` substeps.
 
     ``families`` are the limit families with finite bounds (others are not
     constrained).  Scales ``(phi, w, i, v, T, j)`` are parameters; decision
     variables are the scaled states, voltages (and horizon).
+
+    The NLP is an MX graph over *mapped* SX functions (one interval, one
+    node), so its size and its derivatives' construction do not grow with
+    ``N``: building it takes about a second instead of the minute the
+    expanded (``expand=True``) problem took.  IPOPT first runs it in CasADi's
+    virtual machine; its C code is compiled once per problem structure
+    (:mod:`ratetable.profiles.ocp_cache`) and later solves, in this process
+    and in later ones, use the compiled solver (same arithmetic, about ten
+    times faster function evaluations).
     """
 
     def __init__(self, plant: SymbolicPlant, kind: str, N: int, n_sub: int, families: tuple[str, ...]):
@@ -194,43 +219,54 @@ class ShootingProblem:
         self.kind, self.N, self.n_sub, self.families = kind, int(N), int(n_sub), tuple(families)
         self.p_values = np.array(plant.p, float)
         self.solutions: dict[str, list[dict]] = {}
+        t0 = time.perf_counter()
         self._build(plant)
+        self.build_time = time.perf_counter() - t0
 
     def _build(self, plant: SymbolicPlant) -> None:
         N = self.N
-        opti = ca.Opti()
-        Xs = opti.variable(3, N + 1)
-        Vs = opti.variable(1, N + 1)
-        P = ca.DM(plant.p)
-        x0 = opti.parameter(3)
-        j0 = opti.parameter()
-        term = opti.parameter(3)  # w_N, a_N, j_N
-        lim = opti.parameter(len(LIMIT_NAMES))
-        sc = opti.parameter(6)  # scales: phi, w, i, v, T, j
+        Xs = ca.MX.sym("Xs", 3, N + 1)
+        Vs = ca.MX.sym("Vs", 1, N + 1)
+        x0 = ca.MX.sym("x0", 3)
+        j0 = ca.MX.sym("j0")
+        term = ca.MX.sym("term", 3)  # w_N, a_N, j_N
+        lim = ca.MX.sym("lim", len(LIMIT_NAMES))
+        sc = ca.MX.sym("sc", 6)  # scales: phi, w, i, v, T, j
         if self.kind == "min_time":
-            Ts = opti.variable()
+            Ts = ca.MX.sym("Ts")
             T = Ts * sc[4]
-            opti.subject_to(Ts >= 1e-3)
+            w = ca.vertcat(ca.vec(Xs), ca.vec(Vs), Ts)
+            extra = []
         else:
             Ts = None
-            T = opti.parameter()
+            T = ca.MX.sym("T")
+            w = ca.vertcat(ca.vec(Xs), ca.vec(Vs))
+            extra = [T]
+        p = ca.vertcat(x0, j0, term, lim, sc, *extra)
         X = ca.diag(sc[:3]) @ Xs
         V = sc[3] * Vs
         h = T / N
         F = _interval_function(plant, self.n_sub).map(N, "serial")
         Xn, J2, sub = F(X[:, :-1], V[:, :-1], V[:, 1:], ca.repmat(h, 1, N))
+        A, Jk = _node_function(plant).map(N + 1, "serial")(X, V)
+        g, lbg, ubg = [], [], []
+
+        def subject_to(e, lo, hi):
+            e = ca.vec(e)
+            g.append(e)
+            lbg.append(np.full(e.shape[0], lo))
+            ubg.append(np.full(e.shape[0], hi))
+
         # continuity, in scaled states
-        opti.subject_to(ca.vec(Xs[:, 1:] - ca.diag(1 / sc[:3]) @ Xn) == 0)
-        A = plant.accel.map(N + 1)(X, ca.repmat(P, 1, N + 1))
-        Jk = plant.jerk.map(N + 1)(X, V, ca.repmat(P, 1, N + 1))
+        subject_to(Xs[:, 1:] - ca.diag(1 / sc[:3]) @ Xn, 0.0, 0.0)
         a_sc = sc[1] / sc[4]
-        opti.subject_to(Xs[:, 0] == x0 / sc[:3])
-        opti.subject_to((X[1, -1] - term[0]) / sc[1] == 0)
-        opti.subject_to((A[-1] - term[1]) / a_sc == 0)
+        subject_to(Xs[:, 0] - x0 / sc[:3], 0.0, 0.0)
+        subject_to((X[1, -1] - term[0]) / sc[1], 0.0, 0.0)
+        subject_to((A[-1] - term[1]) / a_sc, 0.0, 0.0)
         if self.kind == "min_jerk":
             # smooth joins: the jerk (hence the voltage) continues the motion before and after
-            opti.subject_to((Jk[0] - j0) / sc[5] == 0)
-            opti.subject_to((Jk[-1] - term[2]) / sc[5] == 0)
+            subject_to((Jk[0] - j0) / sc[5], 0.0, 0.0)
+            subject_to((Jk[-1] - term[2]) / sc[5], 0.0, 0.0)
         # the CSV's finite-difference jerks: the slope of the linear a_ref and the second divided
         # difference of w_ref.  Both are weighted means of the motion's jerk (so a motion within the jerk
         # limit meets them), but the nodes' discretisation error is not: bound them too
@@ -246,8 +282,7 @@ class ShootingProblem:
         }
         for name in self.families:
             k = LIMIT_NAMES.index(name)
-            g = ca.vec(fam[name]) / lim[k]
-            opti.subject_to(opti.bounded(-1, g, 1))
+            subject_to(ca.vec(fam[name]) / lim[k], -1.0, 1.0)
         if self.kind == "min_time":
             obj = Ts + 1e-6 * ca.sum2(J2) / (sc[5] ** 2 * sc[4])
         else:
@@ -256,12 +291,29 @@ class ShootingProblem:
             # cubic ramp, whose jerk jumps at the ends, with the end conditions met only at the end nodes)
             dJ = Jk[:, 1:] - Jk[:, :-1]
             obj = ca.sum2(dJ**2) * N / T * sc[4] / sc[5] ** 2
-        opti.minimize(obj)
-        opti.solver("ipopt", {**IPOPT_OPTIONS, **WARM_OPTIONS})
-        self.opti = opti
-        self.var = dict(Xs=Xs, Vs=Vs, Ts=Ts)
-        self.par = dict(x0=x0, j0=j0, term=term, lim=lim, sc=sc, T=None if Ts is not None else T)
-        self.expr = dict(A=A, Jk=Jk, sub=sub, T=T)
+        self.nlp = {"x": w, "p": p, "f": obj, "g": ca.vertcat(*g)}
+        self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
+        self.lbx = np.full(w.shape[0], -np.inf)
+        self.ubx = np.full(w.shape[0], np.inf)
+        if Ts is not None:
+            self.lbx[-1] = 1e-3
+        self.ng = int(self.lbg.size)
+        self.outputs = ca.Function("outputs", [w, p], [X, V, T, A, Jk, sub])
+        self.solver = get_solver(self.nlp, {**IPOPT_OPTIONS, **WARM_OPTIONS})
+
+    def _unpack(self, wv) -> tuple[np.ndarray, np.ndarray, float | None]:
+        """Scaled (Xs (3, N+1), Vs (1, N+1), Ts or None) from the decision vector."""
+        wv = np.asarray(wv, float).ravel()
+        n = 3 * (self.N + 1)
+        Xs = wv[:n].reshape(self.N + 1, 3).T
+        Vs = wv[n:n + self.N + 1].reshape(1, -1)
+        return Xs, Vs, (float(wv[-1]) if self.kind == "min_time" else None)
+
+    def _pack(self, Xs, Vs, Ts) -> np.ndarray:
+        parts = [np.asarray(Xs, float).ravel(order="F"), np.asarray(Vs, float).ravel()]
+        if self.kind == "min_time":
+            parts.append([float(Ts)])
+        return np.concatenate(parts)
 
     # ----------------------------------------------------------------------------------
     def solve(self, plant: SymbolicPlant, limits: Limits, x0, j0: float, term, scales, *, T: float | None = None,
@@ -285,58 +337,43 @@ class ShootingProblem:
             start uses the nearest stored solution with the same tag within
             :data:`WARM_RADIUS`.
         """
-        opti, par, var = self.opti, self.par, self.var
         sc = np.asarray(scales, float)
         if not np.array_equal(plant.p, self.p_values):
             raise ValueError("ShootingProblem was built for other plant parameters; use get_problem()")
-        opti.set_value(par["x0"], np.asarray(x0, float))
-        opti.set_value(par["j0"], float(j0))
-        opti.set_value(par["term"], np.asarray(term, float))
-        opti.set_value(par["lim"], np.where(np.isfinite(limits.values()), limits.values(), 1.0))
-        opti.set_value(par["sc"], sc)
-        if self.kind == "min_jerk":
-            opti.set_value(par["T"], float(T))
+        lim = np.where(np.isfinite(limits.values()), limits.values(), 1.0)
+        pv = np.concatenate([np.asarray(x0, float).ravel(), [float(j0)], np.asarray(term, float).ravel(), lim, sc]
+                            + ([[float(T)]] if self.kind == "min_jerk" else []))
         near = self._nearest(key) if warm else None
         use_warm = near is not None
         if use_warm:
             # in scaled variables: the neighbour's shape, stretched to this request's scales
-            opti.set_initial(var["Xs"], near["Xs"])
-            opti.set_initial(var["Vs"], near["Vs"])
-            if var["Ts"] is not None:
-                opti.set_initial(var["Ts"], near["Ts"])
-            opti.set_initial(opti.lam_g, near["lam_g"])
+            w0 = self._pack(near["Xs"], near["Vs"], near["Ts"])
+            lam_g0, lam_x0 = near["lam_g"], near["lam_x"]
         elif guess is not None:
-            opti.set_initial(var["Xs"], np.asarray(guess["x"]) / sc[:3, None])
-            opti.set_initial(var["Vs"], np.asarray(guess["v"]).reshape(1, -1) / sc[3])
-            if var["Ts"] is not None:
-                opti.set_initial(var["Ts"], float(guess["T"]) / sc[4])
-            opti.set_initial(opti.lam_g, np.zeros(opti.ng))
+            w0 = self._pack(np.asarray(guess["x"]) / sc[:3, None], np.asarray(guess["v"]).reshape(1, -1) / sc[3],
+                            float(guess["T"]) / sc[4] if self.kind == "min_time" else None)
+            lam_g0, lam_x0 = np.zeros(self.ng), np.zeros(w0.size)
         else:
             raise ValueError("no initial guess and no previous solution to warm-start from")
+        solver = self.solver.current()
         t0 = time.perf_counter()
-        try:
-            sol = opti.solve()
-            val, ok = sol.value, True
-        except RuntimeError:
-            val, ok = opti.debug.value, False
+        sol = solver(x0=w0, p=pv, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg, lam_g0=lam_g0,
+                     lam_x0=lam_x0)
         dt = time.perf_counter() - t0
-        stats = opti.stats()
+        stats = solver.stats()
         status = str(stats.get("return_status", "unknown"))
-        ok = ok and bool(stats.get("success", False))
-        x = np.asarray(ca.diag(sc[:3]) @ val(var["Xs"]))
-        v = np.asarray(val(var["Vs"])).ravel() * sc[3]
-        Tv = float(val(self.expr["T"])) if self.kind == "min_time" else float(T)
-        sub = np.asarray(val(self.expr["sub"])).reshape(3, -1)
-        res = OcpResult(t=np.linspace(0.0, Tv, self.N + 1), x=x, v=v,
-                        a=np.asarray(val(self.expr["A"])).ravel(), j=np.asarray(val(self.expr["Jk"])).ravel(),
+        ok = bool(stats.get("success", False))
+        wv = np.asarray(sol["x"]).ravel()
+        Xv, Vv, Tv, Av, Jv, Sv = (np.asarray(o) for o in self.outputs(wv, pv))
+        Tv = float(Tv.ravel()[0]) if self.kind == "min_time" else float(T)
+        res = OcpResult(t=np.linspace(0.0, Tv, self.N + 1), x=Xv, v=Vv.ravel(), a=Av.ravel(), j=Jv.ravel(),
                         T=Tv, status=status, success=ok, iterations=int(stats.get("iter_count", -1)),
-                        solve_time=dt, n_sub=self.n_sub, warm=use_warm, sub=sub, plant=plant)
+                        solve_time=dt, n_sub=self.n_sub, warm=use_warm, sub=Sv.reshape(3, -1), plant=plant)
         if ok and key is not None:
+            Xs, Vs, Ts = self._unpack(wv)
             store = self.solutions.setdefault(key[0], [])
-            store.append({"key": np.asarray(key[1], float), "Xs": np.asarray(val(var["Xs"])),
-                          "Vs": np.asarray(val(var["Vs"])),
-                          "Ts": float(val(var["Ts"])) if var["Ts"] is not None else None,
-                          "lam_g": np.asarray(val(opti.lam_g)).ravel()})
+            store.append({"key": np.asarray(key[1], float), "Xs": Xs, "Vs": Vs, "Ts": Ts,
+                          "lam_g": np.asarray(sol["lam_g"]).ravel(), "lam_x": np.asarray(sol["lam_x"]).ravel()})
             del store[:-MAX_STORED]
         return res
 

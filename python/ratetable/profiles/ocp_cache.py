@@ -1,0 +1,239 @@
+"""Compiled OCP solvers, cached across processes.
+
+An OCP's NLP (:class:`ratetable.profiles.ocp.ShootingProblem`) is first
+solved by IPOPT over CasADi's virtual machine.  Its C code (the NLP's
+functions and their derivatives, ``Function.generate_dependencies``) is
+compiled once per problem *structure* into a shared library, and every later
+solve of that structure, in this process and in later ones, loads it
+(``nlpsol(..., "lib.so")``): the same arithmetic, bit for bit in the
+measured cases, at about a tenth of the function-evaluation time.
+
+Where
+-----
+``$RATETABLE_CACHE_DIR/ocp`` if that variable is set, else
+``$XDG_CACHE_HOME/ratetable/ocp``, else ``~/.cache/ratetable/ocp``.  One file
+``<key>.so`` per structure; delete the directory to clear it.
+
+Key
+---
+SHA-256 of the serialised NLP (:meth:`casadi.Function.serialize` of
+``(x, p) -> (f, g)``: ``N``, substeps, limit families, the plant's
+parameter values, folded into the graph as constants, all change it), the
+CasADi version, the compiler's ``--version`` line and its flags, and
+:data:`FORMAT`.  A changed problem or toolchain gets a new key; an entry is
+never reused for anything else (stale entries are only unused files).
+
+Concurrency
+-----------
+A writer compiles into a private temporary directory inside the cache
+directory and publishes with :func:`os.replace` (atomic on one file
+system), so a reader sees a whole library or none.  ``<key>.lock``
+(created exclusively) says that a compilation is under way: another process
+then waits for the library instead of compiling it again; a lock older than
+:data:`STALE_LOCK` seconds (a writer that died) is taken over.
+
+Modes (``RATETABLE_OCP_COMPILE``)
+---------------------------------
+``background`` (default): the compiler runs as a child process while
+solves go on in the virtual machine; the compiled solver is used from the
+first solve after it is ready.  ``wait``: the first solve of a structure
+waits for the compiler.  ``off``: never compile (nor load).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+import time
+import warnings
+from pathlib import Path
+
+import casadi as ca
+
+from ratetable.errors import ConfigError
+
+__all__ = ["cache_dir", "compile_mode", "CachedSolver", "get_solver", "FORMAT", "CFLAGS", "STALE_LOCK"]
+
+#: Bumped when the way a library is produced changes.
+FORMAT = "ocp-1"
+#: Compiler flags (-O1: measured 10x faster evaluations than the virtual machine; -O2 compiles longer).
+CFLAGS = ("-shared", "-fPIC", "-O1")
+#: Seconds after which another process's compile lock counts as abandoned.
+STALE_LOCK = 1800.0
+#: Environment variables.
+ENV_DIR, ENV_MODE, ENV_CC = "RATETABLE_CACHE_DIR", "RATETABLE_OCP_COMPILE", "CC"
+MODES = ("background", "wait", "off")
+
+
+def cache_dir() -> Path:
+    """The directory of compiled OCP solvers (see module docstring); not created here."""
+    root = os.environ.get(ENV_DIR)
+    if root:
+        return Path(root) / "ocp"
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    return (Path(xdg) if xdg else Path.home() / ".cache") / "ratetable" / "ocp"
+
+
+def compile_mode() -> str:
+    mode = os.environ.get(ENV_MODE, "background")
+    if mode not in MODES:
+        raise ConfigError(f"environment variable {ENV_MODE}={mode!r}: expected one of {', '.join(MODES)}")
+    return mode
+
+
+_CC_VERSION: dict[str, str | None] = {}
+
+
+def _compiler() -> tuple[str, str] | None:
+    """(compiler, its --version line), or None when there is none."""
+    cc = os.environ.get(ENV_CC, "gcc")
+    if cc not in _CC_VERSION:
+        path = shutil.which(cc)
+        line = None
+        if path is not None:
+            out = subprocess.run([path, "--version"], capture_output=True, text=True, check=False)
+            line = out.stdout.splitlines()[0] if out.returncode == 0 and out.stdout else None
+        _CC_VERSION[cc] = line
+    line = _CC_VERSION[cc]
+    return None if line is None else (cc, line)
+
+
+def structure_key(nlp: dict, cc_line: str) -> str:
+    """Hash of the NLP's graph and the toolchain (see module docstring)."""
+    fn = ca.Function("nlp", [nlp["x"], nlp["p"]], [nlp["f"], nlp["g"]])
+    h = hashlib.sha256()
+    for part in (FORMAT, ca.__version__, cc_line, " ".join(CFLAGS)):
+        h.update(part.encode() + b"\0")
+    h.update(fn.serialize().encode())
+    return h.hexdigest()[:32]
+
+
+class CachedSolver:
+    """IPOPT on one NLP: the virtual-machine solver until the compiled one is available.
+
+    ``current()`` returns the solver to call (it also collects a finished
+    background compilation).  ``source`` is ``'vm'``, ``'cache'`` (loaded
+    from the cache directory) or ``'compiled'`` (compiled by this process).
+    """
+
+    def __init__(self, nlp: dict, opts: dict):
+        self.opts = {**opts, "expand": False}
+        self.vm = ca.nlpsol("ocp", "ipopt", nlp, self.opts)
+        self.compiled = None
+        self.source = "vm"
+        self.compile_time = None
+        self.mode = compile_mode()
+        self._job = None
+        self.path = self.lock = None
+        if self.mode == "off":
+            return
+        cc = _compiler()
+        if cc is None:
+            warnings.warn(f"no C compiler {os.environ.get(ENV_CC, 'gcc')!r} found: the profile OCPs run in "
+                          f"CasADi's virtual machine (about 10x slower); set {ENV_CC} or {ENV_MODE}=off",
+                          RuntimeWarning, stacklevel=3)
+            self.mode = "off"
+            return
+        self._cc = cc[0]
+        d = cache_dir()
+        key = structure_key(nlp, cc[1])
+        self.path, self.lock = d / f"{key}.so", d / f"{key}.lock"
+        if self.path.exists():
+            self._load("cache")
+            return
+        d.mkdir(parents=True, exist_ok=True)
+        if self._take_lock():
+            self._start()
+        if self.mode == "wait":
+            self._wait()
+
+    # --- compilation -----------------------------------------------------------------------
+    def _take_lock(self) -> bool:
+        for _ in range(2):
+            try:
+                fd = os.open(self.lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+            except FileExistsError:
+                try:
+                    age = time.time() - self.lock.stat().st_mtime
+                except FileNotFoundError:
+                    continue  # released meanwhile: try again
+                if age < STALE_LOCK:
+                    return False  # another process compiles it
+                self.lock.unlink(missing_ok=True)  # abandoned
+                continue
+            os.write(fd, f"{os.getpid()}\n".encode())
+            os.close(fd)
+            return True
+        return False
+
+    def _start(self) -> None:
+        self._tmp = Path(tempfile.mkdtemp(prefix=self.path.stem + ".", dir=self.path.parent))
+        t0 = time.perf_counter()
+        cwd = os.getcwd()
+        try:  # generate_dependencies writes into the working directory
+            os.chdir(self._tmp)
+            self.vm.generate_dependencies("ocp_nlp.c")
+        finally:
+            os.chdir(cwd)
+        self._t0 = t0
+        self._log = open(self._tmp / "cc.log", "w")
+        self._job = subprocess.Popen([self._cc, *CFLAGS, "-o", str(self._tmp / "ocp_nlp.so"),
+                                      str(self._tmp / "ocp_nlp.c"), "-lm"],
+                                     stdout=self._log, stderr=subprocess.STDOUT, cwd=self._tmp)
+
+    def _finish(self) -> None:
+        rc = self._job.wait()
+        self._log.close()
+        self._job = None
+        try:
+            if rc != 0:
+                warnings.warn(f"compiling the profile OCP failed ({self._cc} exit {rc}; log "
+                              f"{self._tmp / 'cc.log'}): it keeps running in CasADi's virtual machine",
+                              RuntimeWarning, stacklevel=4)
+                return
+            os.replace(self._tmp / "ocp_nlp.so", self.path)
+            shutil.rmtree(self._tmp, ignore_errors=True)
+            self.compile_time = time.perf_counter() - self._t0
+            self._load("compiled")
+        finally:
+            self.lock.unlink(missing_ok=True)
+
+    def _wait(self) -> None:
+        if self._job is not None:
+            self._finish()
+            return
+        # another process holds the lock: wait for its library (or for the lock to go stale)
+        while not self.path.exists():
+            if not self.lock.exists():
+                if self._take_lock():
+                    self._start()
+                    self._finish()
+                    return
+            time.sleep(0.2)
+        self._load("cache")
+
+    def _load(self, source: str) -> None:
+        solver = ca.nlpsol("ocp", "ipopt", str(self.path), self.opts)
+        for name in ("x0", "p", "lbg"):
+            if solver.nnz_in(name) != self.vm.nnz_in(name):
+                raise RuntimeError(f"compiled OCP {self.path}: input {name} has {solver.nnz_in(name)} entries, "
+                                   f"the problem {self.vm.nnz_in(name)}; delete the file (a hash collision?)")
+        self.compiled, self.source = solver, source
+
+    # -------------------------------------------------------------------------------------------
+    def current(self):
+        """The solver to use now: compiled when available, else the virtual machine's."""
+        if self.compiled is None and self.mode != "off":
+            if self._job is not None:
+                if self._job.poll() is not None:
+                    self._finish()
+            elif self.path is not None and self.path.exists():
+                self._load("cache")
+        return self.compiled if self.compiled is not None else self.vm
+
+
+def get_solver(nlp: dict, opts: dict) -> CachedSolver:
+    return CachedSolver(nlp, opts)
