@@ -1,14 +1,17 @@
 """Benchmark: N minimum-time and N minimum-jerk profile solves with varied targets, warm-started.
 
-Target (issue 6): under 0.5 s per solve on one core after the first (warm)
-solve.  Each request goes through the public API (:func:`ratetable.profiles.
+Target (issue 6, issue 20): under 0.5 s for 99 % of the solves after the first
+of each size, none above 1 s.  Each request goes through the public API (:func:`ratetable.profiles.
 min_time` / :func:`min_jerk`): limit checks, bounds, IPOPT, the limit check
 of the solution.  Printed per kind:
 
-* the first solve of each problem size (it includes CasADi's expansion of
-  the problem to SX and IPOPT's set-up: a one-off cost per size);
-* mean / median / p95 wall time per later solve, its IPOPT share and
-  iterations;
+* the first solve of each problem size ``(N, substeps)``: it builds the NLP
+  (about a second) and either loads its compiled solver from the cache
+  directory (:mod:`ratetable.profiles.ocp_cache`) or compiles it (``--compile
+  wait``, the default here, waits for the compiler; run the benchmark twice
+  to see both);
+* mean / median / p95 / p99 / max wall time per later solve, its IPOPT share
+  and iterations;
 * the baseline in the same process: the same requests solved cold (no warm
   start, problem already built), and the ratio warm / cold.
 
@@ -25,6 +28,7 @@ import time
 import numpy as np
 
 from ratetable.profiles import Limits, SymbolicPlant, min_jerk, min_time
+from ratetable.profiles.ocp_cache import ENV_MODE, MODES, cache_dir
 from ratetable.units import DEG
 from _figures import figure  # noqa: E402  (bench/ is sys.path[0])
 
@@ -53,13 +57,14 @@ def run_kind(plant, limits, kind, reqs, n_cold):
         t0 = time.perf_counter()
         res = solve(plant, limits, kind, req)
         wall = time.perf_counter() - t0
-        size = res.profile.meta["N"]
+        size = (int(res.profile.meta["N"]), int(res.profile.meta["n_sub"]))
         row = (wall, res.solve_time, res.iterations, len(res.ocp))
+        src = "/".join(sorted({o.solver for o in res.ocp}))
         if size in sizes:
             later.append(row)
         else:
             sizes.add(size)
-            first.append((size, *row))
+            first.append((size, *row, src))
     # baseline: the last requests again, cold (problem built, no warm start), against their warm times
     cold = []
     for req in reqs[-n_cold:]:
@@ -71,11 +76,12 @@ def run_kind(plant, limits, kind, reqs, n_cold):
 
 def report(kind, first, later, cold) -> None:
     print(f"\n{kind}: {len(first) + len(later)} solves, {len(first)} problem sizes")
-    for size, wall, ip, it, ns in first:
-        print(f"  first solve, N = {size:>5}: {wall:6.2f} s (IPOPT {ip:.2f} s, {it} iterations)")
+    for (size, n_sub), wall, ip, it, ns, src in first:
+        print(f"  first solve, N = {size:>5}, {n_sub} substeps: {wall:6.2f} s (IPOPT {ip:.2f} s, {it} iterations; "
+              f"solver: {src})")
     w, ip, it, ns = later.T
     print(f"  later solves ({len(later)}): wall mean {w.mean():.3f} s, median {np.median(w):.3f} s, "
-          f"p95 {np.percentile(w, 95):.3f} s, max {w.max():.3f} s")
+          f"p95 {np.percentile(w, 95):.3f} s, p99 {np.percentile(w, 99):.3f} s, max {w.max():.3f} s")
     print(f"    IPOPT mean {ip.mean():.3f} s, median {np.median(ip):.3f} s; iterations mean {it.mean():.1f}, "
           f"p95 {np.percentile(it, 95):.0f}; cold re-solves after a bad warm start: {int((ns > 1).sum())}")
     print(f"    under 0.5 s: {100 * np.mean(w < 0.5):.1f} % of later solves")
@@ -83,7 +89,11 @@ def report(kind, first, later, cold) -> None:
            target=">= 99", met=bool(np.mean(w < 0.5) >= 0.99))
     figure(f"profiles {kind}: later solves p95 / max", f"{np.percentile(w, 95):.3f} / {w.max():.3f}", "s",
            target="max < 1", met=bool(w.max() < 1.0))
-    figure(f"profiles {kind}: first solve (largest size)", round(max(r[1] for r in first), 2), "s")
+    figure(f"profiles {kind}: later solves p50 / p99 / max",
+           f"{np.median(w):.3f} / {np.percentile(w, 99):.3f} / {w.max():.3f}", "s", target="p99 < 0.5, max < 1",
+           met=bool(np.percentile(w, 99) < 0.5 and w.max() < 1.0))
+    figure(f"profiles {kind}: first solve (largest size)", round(max(r[1] for r in first), 2), "s",
+           note="solver " + "/".join(sorted({r[-1] for r in first})))
     cw, cip, cit = cold.T
     ww, _wip, wit, _ = later[-len(cold):].T
     print(f"  baseline, the last {len(cold)} requests again cold: wall mean {cw.mean():.3f} s (warm "
@@ -96,17 +106,22 @@ def main(argv=None) -> int:
     ap.add_argument("--n", type=int, default=200, help="solves per kind (default 200)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--cold", type=int, default=10, help="requests re-solved cold as the baseline")
+    ap.add_argument("--compile", choices=MODES, default="wait",
+                    help="RATETABLE_OCP_COMPILE for this run (default wait: the first solve of a size compiles)")
     args = ap.parse_args(argv)
+    os.environ[ENV_MODE] = args.compile
     rng = np.random.default_rng(args.seed)
     plant = SymbolicPlant.from_model()
     limits = Limits.from_plant(plant, a_max=A_MAX, j_max=J_MAX)
     print(f"limits: {limits.as_meta()}; {os.cpu_count()} CPUs visible, load average "
-          f"{', '.join(f'{x:.1f}' for x in os.getloadavg())}")
+          f"{', '.join(f'{x:.1f}' for x in os.getloadavg())}; compiled solvers: {cache_dir()} "
+          f"({args.compile})")
     t_all = time.perf_counter()
     for kind in ("min-time", "min-jerk"):
         first, later, cold = run_kind(plant, limits, kind, requests(kind, args.n, rng), min(args.cold, args.n))
         report(kind, first, later, cold)
-    print(f"\ntotal {time.perf_counter() - t_all:.1f} s")
+    print(f"\ntotal {time.perf_counter() - t_all:.1f} s; load average now "
+          f"{', '.join(f'{x:.1f}' for x in os.getloadavg())}")
     return 0
 
 

@@ -28,9 +28,11 @@ Concurrency
 A writer compiles into a private temporary directory inside the cache
 directory and publishes with :func:`os.replace` (atomic on one file
 system), so a reader sees a whole library or none.  ``<key>.lock``
-(created exclusively) says that a compilation is under way: another process
-then waits for the library instead of compiling it again; a lock older than
-:data:`STALE_LOCK` seconds (a writer that died) is taken over.
+(created exclusively, holding the writer's process id) says that a
+compilation is under way: another process then waits for the library instead
+of compiling it again; a lock whose process is gone or older than
+:data:`STALE_LOCK` seconds (a writer that died) is taken over.  The cache
+directory is meant to be local to the machine (process ids are).
 
 Modes (``RATETABLE_OCP_COMPILE``)
 ---------------------------------
@@ -42,6 +44,7 @@ waits for the compiler.  ``off``: never compile (nor load).
 
 from __future__ import annotations
 
+import atexit
 import hashlib
 import os
 import shutil
@@ -111,6 +114,31 @@ def structure_key(nlp: dict, cc_line: str) -> str:
     return h.hexdigest()[:32]
 
 
+def _lock_alive(lock: Path) -> bool:
+    """Whether ``lock`` belongs to a compilation under way: younger than STALE_LOCK, its process alive."""
+    try:
+        age = time.time() - lock.stat().st_mtime
+        text = lock.read_text().split()
+    except FileNotFoundError:
+        return False
+    if not text or not text[0].isdigit():
+        return age < 10.0  # a writer between its exclusive open and its write
+    pid = int(text[0])
+    if age >= STALE_LOCK:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+#: The solver whose compilation this process runs (one at a time: each compiler takes a core and ~300 MB).
+_COMPILING: list = []
+
+
 class CachedSolver:
     """IPOPT on one NLP: the virtual-machine solver until the compiled one is available.
 
@@ -145,10 +173,19 @@ class CachedSolver:
             self._load("cache")
             return
         d.mkdir(parents=True, exist_ok=True)
-        if self._take_lock():
-            self._start()
+        self._try_start()
         if self.mode == "wait":
             self._wait()
+
+    def _try_start(self) -> None:
+        """Start compiling unless this process compiles another problem or another process compiles this one."""
+        if self.mode == "background" and _COMPILING and _COMPILING[0] is not self:
+            job = _COMPILING[0]._job
+            if job is not None and job.poll() is None:
+                return  # tried again at the next current()
+            _COMPILING[0].current()  # collect it
+        if self._job is None and not self.path.exists() and self._take_lock():
+            self._start()
 
     # --- compilation -----------------------------------------------------------------------
     def _take_lock(self) -> bool:
@@ -156,11 +193,7 @@ class CachedSolver:
             try:
                 fd = os.open(self.lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
             except FileExistsError:
-                try:
-                    age = time.time() - self.lock.stat().st_mtime
-                except FileNotFoundError:
-                    continue  # released meanwhile: try again
-                if age < STALE_LOCK:
+                if _lock_alive(self.lock):
                     return False  # another process compiles it
                 self.lock.unlink(missing_ok=True)  # abandoned
                 continue
@@ -180,6 +213,7 @@ class CachedSolver:
             os.chdir(cwd)
         self._t0 = t0
         self._log = open(self._tmp / "cc.log", "w")
+        _COMPILING[:] = [self]
         self._job = subprocess.Popen([self._cc, *CFLAGS, "-o", str(self._tmp / "ocp_nlp.so"),
                                       str(self._tmp / "ocp_nlp.c"), "-lm"],
                                      stdout=self._log, stderr=subprocess.STDOUT, cwd=self._tmp)
@@ -188,6 +222,8 @@ class CachedSolver:
         rc = self._job.wait()
         self._log.close()
         self._job = None
+        if _COMPILING and _COMPILING[0] is self:
+            _COMPILING.clear()
         try:
             if rc != 0:
                 warnings.warn(f"compiling the profile OCP failed ({self._cc} exit {rc}; log "
@@ -207,7 +243,8 @@ class CachedSolver:
             return
         # another process holds the lock: wait for its library (or for the lock to go stale)
         while not self.path.exists():
-            if not self.lock.exists():
+            if not _lock_alive(self.lock):
+                self.lock.unlink(missing_ok=True)
                 if self._take_lock():
                     self._start()
                     self._finish()
@@ -232,8 +269,24 @@ class CachedSolver:
                     self._finish()
             elif self.path is not None and self.path.exists():
                 self._load("cache")
+            elif self.path is not None:
+                self._try_start()
         return self.compiled if self.compiled is not None else self.vm
 
 
 def get_solver(nlp: dict, opts: dict) -> CachedSolver:
     return CachedSolver(nlp, opts)
+
+
+@atexit.register
+def _abandon() -> None:
+    """At exit, stop a compilation still running (its library would never be published) and clean up."""
+    for solver in list(_COMPILING):
+        job = solver._job
+        if job is not None and job.poll() is None:
+            job.kill()
+            job.wait()
+            solver._log.close()
+            shutil.rmtree(solver._tmp, ignore_errors=True)
+            solver.lock.unlink(missing_ok=True)
+    _COMPILING.clear()
