@@ -1,0 +1,86 @@
+"""The compiled-solver cache (profiles/ocp_cache.py) on a small parametric NLP: the compiled solver agrees
+with CasADi's virtual machine, a second instance loads the library instead of compiling, a changed problem
+gets another key, an abandoned lock is taken over, and a bad mode is named."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from ratetable.errors import ConfigError
+from ratetable.profiles import ocp_cache
+
+pytestmark = pytest.mark.skipif(shutil.which(os.environ.get("CC", "gcc")) is None, reason="no C compiler")
+
+OPTS = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False, "ipopt.tol": 1e-10}
+
+
+def _nlp(b: float = 100.0) -> dict:
+    # a chained Rosenbrock with a parameter shift and a constraint: minimum away from the start
+    x = ca.MX.sym("x", 6)
+    p = ca.MX.sym("p", 2)
+    f = sum(b * (x[k + 1] - x[k] ** 2) ** 2 + (p[0] - x[k]) ** 2 for k in range(5))
+    return {"x": x, "p": p, "f": f, "g": ca.sumsqr(x) - p[1]}
+
+
+def _solve(solver):
+    r = solver(x0=np.full(6, 0.5), p=[1.2, 4.0], lbg=-np.inf, ubg=0.0)
+    return np.asarray(r["x"]).ravel(), solver.stats()
+
+
+@pytest.fixture()
+def cache(tmp_path, monkeypatch):
+    monkeypatch.setenv(ocp_cache.ENV_DIR, str(tmp_path))
+    monkeypatch.setenv(ocp_cache.ENV_MODE, "wait")
+    return tmp_path / "ocp"
+
+
+def test_compiled_equals_vm_and_is_reused(cache):
+    first = ocp_cache.CachedSolver(_nlp(), OPTS)
+    assert first.source == "compiled" and first.path.parent == cache and first.path.exists()
+    assert not first.lock.exists() and [p.name for p in cache.iterdir()] == [first.path.name]
+    x_vm, st_vm = _solve(first.vm)
+    x_c, st_c = _solve(first.current())
+    assert st_vm["success"] and st_c["success"]
+    # the constraint is active (|x|^2 = 4 < the unconstrained optimum's 6 * 1.2^2): a nontrivial solution
+    assert abs(np.sum(x_vm**2) - 4.0) < 1e-8
+    np.testing.assert_allclose(x_c, x_vm, rtol=1e-12, atol=1e-14)
+    assert st_c["iter_count"] == st_vm["iter_count"]
+    second = ocp_cache.CachedSolver(_nlp(), OPTS)
+    assert second.source == "cache" and second.path == first.path
+    other = ocp_cache.CachedSolver(_nlp(b=50.0), OPTS)  # a constant of the graph changed: another key
+    assert other.path != first.path and other.source == "compiled"
+
+
+def test_abandoned_lock_is_taken_over(cache):
+    probe = ocp_cache.CachedSolver(_nlp(b=7.0), {**OPTS})
+    probe.path.unlink()
+    # a lock left by a process that no longer exists
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
+                          text=True, check=True).stdout.strip()
+    probe.lock.write_text(dead + "\n")
+    again = ocp_cache.CachedSolver(_nlp(b=7.0), OPTS)
+    assert again.source == "compiled" and again.path.exists() and not again.lock.exists()
+
+
+def test_background_mode_uses_the_vm_until_compiled(cache, monkeypatch):
+    monkeypatch.setenv(ocp_cache.ENV_MODE, "background")
+    s = ocp_cache.CachedSolver(_nlp(b=3.0), OPTS)
+    assert s.source == "vm" and s.lock.exists()
+    s._job.wait()
+    assert s.current() is s.compiled and s.source == "compiled" and not s.lock.exists()
+
+
+def test_off_mode_and_bad_mode(cache, monkeypatch):
+    monkeypatch.setenv(ocp_cache.ENV_MODE, "off")
+    s = ocp_cache.CachedSolver(_nlp(b=5.0), OPTS)
+    assert s.current() is s.vm and not cache.exists()
+    monkeypatch.setenv(ocp_cache.ENV_MODE, "sometimes")
+    with pytest.raises(ConfigError, match="RATETABLE_OCP_COMPILE='sometimes'"):
+        ocp_cache.CachedSolver(_nlp(), OPTS)
