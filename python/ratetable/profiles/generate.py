@@ -72,10 +72,11 @@ MAX_HOLD_NODES = 500_000
 STEP_STIFFNESS = 0.7
 #: Most ROS2 substeps per interval.
 MAX_SUBSTEPS = 8
-#: Whether a minimum-time solve may start from a stored neighbour's solution.  Measured (issue 20, N = 300,
-#: requests 2.5-5 % apart): the warm start took 17-22 IPOPT iterations and always ended above the S-curve's
-#: time, so it was re-solved cold (24-27 iterations): 41-49 iterations instead of 24-27.
-MIN_TIME_WARM = False
+#: How near (per key component, relative) a stored minimum-time solution must be to warm-start a request.
+#: Measured (issue 20, N = 300, requests 2.5-5 % apart): a warm start from such a neighbour took 17-22
+#: IPOPT iterations and always ended above the S-curve's time, so it was re-solved cold (24-27
+#: iterations): 41-49 iterations instead of 24-27.  So only a repeat of a request starts warm.
+MIN_TIME_WARM_RADIUS = 1e-3
 #: The OCP uses the smoothed model (:mod:`ratetable.profiles.flip`) when the motion's rate comes within
 #: this many ``w_min`` of zero (beyond it the two models' frictions agree to ~1e-17).
 NEAR_ZERO = 20.0
@@ -329,8 +330,9 @@ def min_time(plant: SymbolicPlant, w0: float, w1: float, limits: Limits | None =
     phi0 : float
         Start angle [rad] (the cogging torque depends on it).
     warm : bool
-        Allow a warm start from a stored neighbouring solution (only if
-        :data:`MIN_TIME_WARM`: measured slower than a cold start).
+        Allow a warm start from a stored solution of a request within
+        :data:`MIN_TIME_WARM_RADIUS` (farther neighbours measured slower
+        than a cold start).
 
     Raises
     ------
@@ -359,7 +361,8 @@ def min_time(plant: SymbolicPlant, w0: float, w1: float, limits: Limits | None =
     key = ("up" if w1 > w0 else "down", (w0, w1), (abs(w1 - w0),) * 2)
 
     def run(lim):
-        res = prob.solve(op, lim, x0, 0.0, (w1, 0.0, 0.0), sc, guess=guess, warm=warm and MIN_TIME_WARM, key=key)
+        res = prob.solve(op, lim, x0, 0.0, (w1, 0.0, 0.0), sc, guess=guess, warm=warm, key=key,
+                         radius=MIN_TIME_WARM_RADIUS)
         results = [res]
         if res.warm and (not res.success or res.T > T_bb * (1 + 1e-6)):
             res = prob.solve(op, lim, x0, 0.0, (w1, 0.0, 0.0), sc, guess=guess, warm=False, key=key)

@@ -91,8 +91,13 @@ def _inverse_function(f_v: ca.Function, accel: ca.Function, n_p: int) -> ca.Func
 
 @functools.lru_cache(maxsize=32)
 def mapped(fn: ca.Function, n: int) -> ca.Function:
-    """``fn.map(n)``, cached: building a map costs more than evaluating it on a few thousand points."""
-    return fn.map(n)
+    """``fn.map(n, "serial")``, cached.
+
+    With the parallelisation named the map is built in ~0.1 ms for any ``n``; ``fn.map(n)`` took
+    0.6 s at ``n`` = 16000 (measured, CasADi 3.8.2; the same values bit for bit), which made up a
+    quarter of a min-jerk request's wall time.
+    """
+    return fn.map(n, "serial")
 
 
 def inverse_dynamics(plant: SymbolicPlant, phi, w, a, j) -> InverseDynamics:

@@ -323,7 +323,7 @@ class ShootingProblem:
 
     # ----------------------------------------------------------------------------------
     def solve(self, plant: SymbolicPlant, limits: Limits, x0, j0: float, term, scales, *, T: float | None = None,
-              guess: dict | None = None, warm: bool = True, key=None) -> OcpResult:
+              guess: dict | None = None, warm: bool = True, key=None, radius: float = WARM_RADIUS) -> OcpResult:
         """Solve with the given data.
 
         Parameters
@@ -341,7 +341,7 @@ class ShootingProblem:
             A tag (what the request is), its boundary values and horizon, and
             their scales; a successful solution is stored under it, and a warm
             start uses the nearest stored solution with the same tag within
-            :data:`WARM_RADIUS`.
+            ``radius`` (default :data:`WARM_RADIUS`).
         """
         sc = np.asarray(scales, float)
         if not np.array_equal(plant.p, self.p_values):
@@ -349,7 +349,7 @@ class ShootingProblem:
         lim = np.where(np.isfinite(limits.values()), limits.values(), 1.0)
         pv = np.concatenate([np.asarray(x0, float).ravel(), [float(j0)], np.asarray(term, float).ravel(), lim, sc]
                             + ([[float(T)]] if self.kind == "min_jerk" else []))
-        near = self._nearest(key) if warm else None
+        near = self._nearest(key, radius) if warm else None
         use_warm = near is not None
         if use_warm:
             # in scaled variables: the neighbour's shape, stretched to this request's scales
@@ -385,8 +385,8 @@ class ShootingProblem:
             del store[:-MAX_STORED]
         return res
 
-    def _nearest(self, key) -> dict | None:
-        """The stored solution with the same tag within WARM_RADIUS (relative, per component), if any."""
+    def _nearest(self, key, radius: float = WARM_RADIUS) -> dict | None:
+        """The stored solution with the same tag within ``radius`` (relative, per component), if any."""
         if key is None or not self.solutions.get(key[0]):
             return None
         store = self.solutions[key[0]]
@@ -394,7 +394,7 @@ class ShootingProblem:
         s = np.asarray(key[2], float)
         d = [float(np.max(np.abs(sol["key"] - k) / s)) for sol in store]
         best = int(np.argmin(d))
-        return store[best] if d[best] <= WARM_RADIUS else None
+        return store[best] if d[best] <= radius else None
 
 
 _PROBLEMS: dict[tuple, ShootingProblem] = {}

@@ -155,7 +155,7 @@ class SymbolicPlant:
         if x.ndim == 1:
             return np.asarray(self.f_v(x, float(v), self.p)).ravel()
         n = x.shape[1]
-        return np.asarray(self.f_v.map(n)(x, np.broadcast_to(np.asarray(v, float), (n,))[None, :],
+        return np.asarray(self.f_v.map(n, "serial")(x, np.broadcast_to(np.asarray(v, float), (n,))[None, :],
                                           np.repeat(self.p[:, None], n, 1)))
 
     def state_jacobian(self) -> ca.Function:
