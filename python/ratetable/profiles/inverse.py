@@ -89,15 +89,53 @@ def _inverse_function(f_v: ca.Function, accel: ca.Function, n_p: int) -> ca.Func
                        ["phi", "w", "a", "j", "p"], ["i", "di", "v"])
 
 
-@functools.lru_cache(maxsize=32)
-def mapped(fn: ca.Function, n: int) -> ca.Function:
-    """``fn.map(n, "serial")``, cached.
+#: Columns per mapped call: building ``fn.map(n)`` costs ~5 us per column (0.1 s at n = 21000, measured), so
+#: longer evaluations run in chunks of this many through one cached map.
+MAP_CHUNK = 1024
 
-    With the parallelisation named the map is built in ~0.1 ms for any ``n``; ``fn.map(n)`` took
-    0.6 s at ``n`` = 16000 (measured, CasADi 3.8.2; the same values bit for bit), which made up a
-    quarter of a min-jerk request's wall time.
-    """
+
+@functools.lru_cache(maxsize=64)
+def _map(fn: ca.Function, n: int) -> ca.Function:
     return fn.map(n, "serial")
+
+
+class _Chunked:
+    """``fn`` over ``n`` columns, through cached maps of at most :data:`MAP_CHUNK` columns (same values)."""
+
+    def __init__(self, fn: ca.Function, n: int):
+        self.fn, self.n = fn, int(n)
+
+    def _split(self, a, lo, hi, m):
+        a = np.asarray(a, float) if not isinstance(a, (int, float)) else a
+        if np.ndim(a) == 2 and a.shape[1] == self.n:
+            part = a[:, lo:hi]
+            return np.pad(part, ((0, 0), (0, m - part.shape[1])), mode="edge") if part.shape[1] < m else part
+        return a
+
+    def __call__(self, *args, **kwargs):
+        if self.n <= MAP_CHUNK:
+            return _map(self.fn, self.n)(*args, **kwargs)
+        F, m = _map(self.fn, MAP_CHUNK), MAP_CHUNK
+        parts = []
+        for lo in range(0, self.n, m):
+            hi = min(lo + m, self.n)
+            out = F(*[self._split(a, lo, hi, m) for a in args],
+                    **{k: self._split(a, lo, hi, m) for k, a in kwargs.items()})
+            parts.append((out, hi - lo))
+        first = parts[0][0]
+        if isinstance(first, dict):
+            return {k: np.hstack([np.asarray(o[k])[:, :w] for o, w in parts]) for k in first}
+        if isinstance(first, (tuple, list)):
+            return [np.hstack([np.asarray(o[i])[:, :w] for o, w in parts]) for i in range(len(first))]
+        return np.hstack([np.asarray(o)[:, :w] for o, w in parts])
+
+
+def mapped(fn: ca.Function, n: int):
+    """``fn`` mapped over ``n`` columns (``fn.map(n, "serial")``, in cached chunks beyond :data:`MAP_CHUNK`).
+
+    Called like the map: 2-D arguments with ``n`` columns are split, others broadcast.
+    """
+    return _Chunked(fn, n)
 
 
 def inverse_dynamics(plant: SymbolicPlant, phi, w, a, j) -> InverseDynamics:
