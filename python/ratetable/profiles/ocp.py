@@ -18,7 +18,7 @@ steps of ~0.1 ms for *stability* alone.  ROS2 is stable for any step, so the
 substep is chosen for *accuracy*: ``h_sub <= tau_e / SUBSTEPS_PER_TAU`` with
 ``tau_e = L/R`` the electrical time constant, which resolves the current's
 response to the voltage.  The Jacobian inside ROS2 is differentiated from the
-model, the 3x3 solve is done symbolically, so the whole problem expands to SX.
+model, the 3x3 solve is done symbolically, so each interval is one SX function.
 
 Constraints
 -----------
@@ -77,7 +77,8 @@ SUBSTEPS_PER_TAU = 1.0
 IPOPT_OPTIONS = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False, "ipopt.tol": 1e-8,
                  "ipopt.acceptable_tol": 1e-6, "ipopt.acceptable_iter": 5, "ipopt.max_iter": 500,
                  "ipopt.mu_strategy": "adaptive"}
-#: IPOPT warm-start options, used for every solve: changing options rebuilds the solver, and a cold start from the hand guess with zero multipliers converges as well under them.
+#: IPOPT warm-start options, used for every solve: changing options rebuilds the solver, and a cold start
+#: from the hand guess with zero multipliers converges as well under them.
 WARM_OPTIONS = {"ipopt.warm_start_init_point": "yes", "ipopt.warm_start_bound_push": 1e-6,
                 "ipopt.warm_start_mult_bound_push": 1e-6, "ipopt.mu_init": 1e-4}
 
