@@ -8,6 +8,7 @@ import os
 import shutil
 import subprocess
 import sys
+import time
 
 import casadi as ca
 import numpy as np
@@ -84,3 +85,24 @@ def test_off_mode_and_bad_mode(cache, monkeypatch):
     monkeypatch.setenv(ocp_cache.ENV_MODE, "sometimes")
     with pytest.raises(ConfigError, match="RATETABLE_OCP_COMPILE='sometimes'"):
         ocp_cache.CachedSolver(_nlp(), OPTS)
+
+
+def test_a_short_process_still_publishes_its_library(cache, monkeypatch, tmp_path):
+    # a process that starts the background compile and exits at once (a CLI call): the detached
+    # compiler publishes the library, and a later process loads it
+    monkeypatch.setenv(ocp_cache.ENV_MODE, "background")
+    code = ("import sys; sys.path.insert(0, %r); import test_ocp_cache as t; "
+            "from ratetable.profiles import ocp_cache; s = ocp_cache.CachedSolver(t._nlp(b=11.0), t.OPTS); "
+            "print(s.source, s.path)") % os.path.dirname(__file__)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=os.environ)
+    source, path = out.stdout.split()
+    assert source == "vm"
+    deadline = time.monotonic() + 120
+    while not os.path.exists(path) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert os.path.exists(path)
+    while os.path.exists(path[:-3] + ".lock") and time.monotonic() < deadline:
+        time.sleep(0.2)
+    later = ocp_cache.CachedSolver(_nlp(b=11.0), OPTS)
+    assert later.source == "cache" and str(later.path) == path
+    np.testing.assert_allclose(_solve(later.current())[0], _solve(later.vm)[0], rtol=1e-12, atol=1e-14)

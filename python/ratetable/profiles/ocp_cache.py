@@ -36,17 +36,18 @@ directory is meant to be local to the machine (process ids are).
 
 Modes (``RATETABLE_OCP_COMPILE``)
 ---------------------------------
-``background`` (default): the compiler runs as a child process while
-solves go on in the virtual machine; the compiled solver is used from the
-first solve after it is ready.  ``wait``: the first solve of a structure
+``background`` (default): the compiler runs as a detached child process
+(it publishes the library itself, so it outlives a short process such as
+one ``ratetable profile`` call) while solves go on in the virtual machine;
+the compiled solver is used from the first solve after it is ready.  ``wait``: the first solve of a structure
 waits for the compiler.  ``off``: never compile (nor load).
 """
 
 from __future__ import annotations
 
-import atexit
 import hashlib
 import os
+import shlex
 import shutil
 import subprocess
 import tempfile
@@ -204,38 +205,37 @@ class CachedSolver:
 
     def _start(self) -> None:
         self._tmp = Path(tempfile.mkdtemp(prefix=self.path.stem + ".", dir=self.path.parent))
-        t0 = time.perf_counter()
+        self._t0 = time.perf_counter()
         cwd = os.getcwd()
         try:  # generate_dependencies writes into the working directory
             os.chdir(self._tmp)
             self.vm.generate_dependencies("ocp_nlp.c")
         finally:
             os.chdir(cwd)
-        self._t0 = t0
-        self._log = open(self._tmp / "cc.log", "w")
+        q = {k: shlex.quote(str(v)) for k, v in {"tmp": self._tmp, "so": self._tmp / "ocp_nlp.so",
+                                                 "c": self._tmp / "ocp_nlp.c", "out": self.path,
+                                                 "lock": self.lock, "log": self._tmp / "cc.log"}.items()}
+        # the compiler runs detached and publishes the library itself (rename: atomic), so a short-lived
+        # process (a CLI call) still leaves it in the cache; the lock holds the compiler's shell's pid
+        script = (f"{shlex.quote(self._cc)} {' '.join(CFLAGS)} -o {q['so']} {q['c']} -lm > {q['log']} 2>&1 "
+                  f"&& mv -f {q['so']} {q['out']} && rm -rf {q['tmp']}; rc=$?; rm -f {q['lock']}; exit $rc")
         _COMPILING[:] = [self]
-        self._job = subprocess.Popen([self._cc, *CFLAGS, "-o", str(self._tmp / "ocp_nlp.so"),
-                                      str(self._tmp / "ocp_nlp.c"), "-lm"],
-                                     stdout=self._log, stderr=subprocess.STDOUT, cwd=self._tmp)
+        self._job = subprocess.Popen(["sh", "-c", script], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                     stderr=subprocess.DEVNULL, start_new_session=True)
+        self.lock.write_text(f"{self._job.pid}\n")
 
     def _finish(self) -> None:
         rc = self._job.wait()
-        self._log.close()
         self._job = None
         if _COMPILING and _COMPILING[0] is self:
             _COMPILING.clear()
-        try:
-            if rc != 0:
-                warnings.warn(f"compiling the profile OCP failed ({self._cc} exit {rc}; log "
-                              f"{self._tmp / 'cc.log'}): it keeps running in CasADi's virtual machine",
-                              RuntimeWarning, stacklevel=4)
-                return
-            os.replace(self._tmp / "ocp_nlp.so", self.path)
-            shutil.rmtree(self._tmp, ignore_errors=True)
-            self.compile_time = time.perf_counter() - self._t0
-            self._load("compiled")
-        finally:
-            self.lock.unlink(missing_ok=True)
+        if rc != 0 or not self.path.exists():
+            warnings.warn(f"compiling the profile OCP failed ({self._cc}, exit {rc}; log {self._tmp / 'cc.log'}): "
+                          "it keeps running in CasADi's virtual machine", RuntimeWarning, stacklevel=4)
+            self.mode = "off"
+            return
+        self.compile_time = time.perf_counter() - self._t0
+        self._load("compiled")
 
     def _wait(self) -> None:
         if self._job is not None:
@@ -276,17 +276,3 @@ class CachedSolver:
 
 def get_solver(nlp: dict, opts: dict) -> CachedSolver:
     return CachedSolver(nlp, opts)
-
-
-@atexit.register
-def _abandon() -> None:
-    """At exit, stop a compilation still running (its library would never be published) and clean up."""
-    for solver in list(_COMPILING):
-        job = solver._job
-        if job is not None and job.poll() is None:
-            job.kill()
-            job.wait()
-            solver._log.close()
-            shutil.rmtree(solver._tmp, ignore_errors=True)
-            solver.lock.unlink(missing_ok=True)
-    _COMPILING.clear()
