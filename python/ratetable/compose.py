@@ -352,6 +352,15 @@ def build_run(cfg: RunConfig, *, fmu_path: str | Path | None = None,
             raise ConfigError(f"{cfg.where('loop', 'feedback')}: 'w' is the true rate, which only a simulated "
                               f"table has; this source's channels: {', '.join(source.names())}")
         estimator = _build_estimator(cfg, suite, source) if feedback == "w_est" else None
+        if cfg.controller.get("angle_feedback") == "phi_est":
+            if estimator is None:
+                raise ConfigError(f"{cfg.where('controller', 'angle_feedback')}: 'phi_est' is the streaming "
+                                  f"estimator's angle; it needs [loop] feedback = 'w_est' (got {feedback!r}) and "
+                                  f"an estimator with an angle ([fusion] estimator = 'window')")
+            if not callable(getattr(estimator, "angle", None)):
+                raise ConfigError(f"{cfg.where('controller', 'angle_feedback')}: 'phi_est' needs an estimator with "
+                                  f"an angle estimate; [fusion] estimator = {cfg.fusion['estimator']!r} has none "
+                                  f"(the windowed ML, estimator = 'window', has one)")
         if getattr(source, "loop", "host") == "table":  # the table's own controller flies the reference
             from ratetable.loop.controllers import TableLoop
 

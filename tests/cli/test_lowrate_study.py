@@ -4,7 +4,8 @@
   encoder's two-point difference, whose error law is known (``sqrt(2) sigma_e / L``, sigma_e the encoder
   law's s.d. over the circle), has its RMS within 0.5-1.6 x of it in the 10 ms windows of the runs pooled
   (1 deg/s over 0.01 deg and 0.1 deg/s over 0.001 deg: 8 windows, the RMS's own s.d. ~25 %); the three
-  feedbacks' stability rows have the same windows; the plot is written;
+  feedbacks' stability rows have the same windows (four: gyro, encoder position, windowed-ML rate and
+  windowed-ML position); the plot is written;
 * allan.csv: the gyro's and the encoder difference's error follow their white laws (``N / sqrt(tau)``,
   ``sqrt(3) sigma_e / tau``) within 20 % at tau <= 16 ms;
 * bias.csv: the windowed ML's bias error within ``2 d`` plus the wander; the wander (the switch-on draw's
@@ -33,9 +34,9 @@ def study(table_fmu, tmp_path_factory):
 def test_lowrate_study_writes_the_table_and_the_two_point_error_follows_its_law(study):
     out = study
     rows = list(csv.DictReader(open(out / "study.csv")))
-    assert len(rows) == 1 * 4 * 4 * 13
+    assert len(rows) == 1 * 4 * 4 * 14
     assert {r["estimator"] for r in rows} == {"enc_ls", "enc_2pt", "gyro", "pm", "kf", "ks", "window", "ks_run",
-                                              "stab_gyro", "stab_position", "stab_window",
+                                              "stab_gyro", "stab_position", "stab_window", "stab_window_position",
                                               "window_run", "window_stream"}
     assert all(float(r["bound_pct"]) > 0 for r in rows)
     assert (out / "study.png").stat().st_size > 0
@@ -50,10 +51,10 @@ def test_lowrate_study_writes_the_table_and_the_two_point_error_follows_its_law(
     pooled = math.sqrt(sq / count)
     law = math.sqrt(2) * se / 0.01
     assert 0.5 < pooled / law < 1.6, (pooled, law)
-    # every stability cell that has windows under gyro feedback has them under the other two feedbacks
+    # every stability cell that has windows under gyro feedback has them under the other three feedbacks
     for r in rows:
         if r["estimator"] == "stab_gyro" and int(r["windows"]):
-            for fb in ("stab_position", "stab_window"):
+            for fb in ("stab_position", "stab_window", "stab_window_position"):
                 (o,) = [x for x in rows if x["estimator"] == fb and x["rate_dps"] == r["rate_dps"]
                         and x["angle_deg"] == r["angle_deg"]]
                 assert int(o["windows"]) == int(r["windows"]) and float(o["rms_pct"]) > 0

@@ -134,18 +134,27 @@ def test_summary_reports_the_fused_error_per_segment(tmp_path, capsys):
     assert "est mean" in printed and f"{hold['est_err_std_dph']:9.4f}" in printed
 
 
-@pytest.mark.parametrize("estimator", ["kalman", "window"])
-def test_run_with_an_estimator_over_time_replays(tmp_path, estimator):
-    """``ratetable run`` with ``[fusion] estimator = "kalman" | "window"``: the run completes, summary.json
-    names the estimator and its statistics, and ``ratetable replay`` reproduces ``w_est`` bit for bit."""
+@pytest.mark.parametrize("estimator", ["kalman", "window", "window-position"])
+def test_run_with_an_estimator_over_time_replays(tmp_path, capsys, estimator):
+    """``ratetable run`` with ``[fusion] estimator = "kalman" | "window"`` (and the window's angle fed back by
+    a position PI, ``angle_feedback = "phi_est"``): the run completes, summary.json names the estimator and its
+    statistics, and ``ratetable replay`` reproduces ``w_est`` (and ``phi_est``) bit for bit."""
     cfg_file = tmp_path / "c.toml"
-    cfg_file.write_text(CONFIG.format(method="pm").replace('method = "pm"', f'estimator = "{estimator}"'))
+    body = CONFIG.format(method="pm").replace('method = "pm"', f'estimator = "{estimator.split("-")[0]}"')
+    if estimator == "window-position":
+        body = body.replace("[fusion]", '[controller]\nkind = "pi"\nmode = "position"\nkp = 80.0\nki = 1600.0\n'
+                            'angle_feedback = "phi_est"\nfeedforward = false\n\n[fusion]')
+    cfg_file.write_text(body)
     out = tmp_path / "runs"
     assert main(["run", str(cfg_file), "--out", str(out), "--no-progress"]) == 0
     run_dir = only_run_dir(out)
     summary = json.loads((run_dir / "summary.json").read_text())
-    assert summary["fusion"]["estimator"] == estimator
+    assert summary["fusion"]["estimator"] == estimator.split("-")[0]
     assert summary["fusion"]["samples"] == summary["n_steps"]
-    if estimator == "window":
+    if estimator.startswith("window"):
         assert summary["fusion"]["solves"] == summary["n_steps"] // 100
+    capsys.readouterr()
     assert main(["replay", str(run_dir), "--out", str(tmp_path / "replay"), "--no-progress"]) == 0
+    printed = capsys.readouterr().out
+    assert "w_est:" in printed and "bit-identical" in printed
+    assert ("phi_est:" in printed) == estimator.startswith("window")  # recorded whenever the estimator has an angle

@@ -50,8 +50,11 @@ true bias's wander itself, for scale.
 The table's own rate stability: the RMS over the same windows of the true mean rate against the
 commanded one, in the gyro-feedback runs above (``stab_gyro``) and in two more runs of the same seed:
 the encoder-position loop (``stab_position``: the position-synchronised PI ``v = kp (w_ref - gyro_w) +
-ki (phi_ref - enc_phi)`` with the rate PI's own gains, :data:`POSITION_PI`) and the windowed-ML estimate
-fed back (``stab_window``: ``[loop] feedback = "w_est"``, ``[fusion] estimator = "window"``).
+ki (phi_ref - enc_phi)`` with the rate PI's own gains, :data:`POSITION_PI`), the windowed-ML estimate
+fed back (``stab_window``: ``[loop] feedback = "w_est"``, ``[fusion] estimator = "window"``) and the
+position PI on the windowed ML's rate and angle (``stab_window_position``: :data:`POSITION_PI` with
+``angle_feedback = "phi_est"``, ``v = kp (w_ref - w_est) + ki (phi_ref - phi_est)``, the estimator's
+default solve every 100 periods).
 """
 
 from __future__ import annotations
@@ -70,8 +73,8 @@ ORDER = 43
 RATES_DPS = (1.0, 0.1, 0.01, 0.001)
 ANGLES_DEG = (0.001, 0.01, 0.1, 1.0)
 ESTIMATORS = ("enc_ls", "enc_2pt", "gyro", "pm", "kf", "ks", "window", "ks_run", "window_run", "window_stream")
-#: The table's true rate stability (true mean rate over the window vs the commanded) under three feedbacks.
-STABILITY = ("stab_gyro", "stab_position", "stab_window")
+#: The table's true rate stability (true mean rate over the window vs the commanded) under four feedbacks.
+STABILITY = ("stab_gyro", "stab_position", "stab_window", "stab_window_position")
 #: Estimates of the gyro's additive bias, against the true bias's mean over the window ("drawn": the
 #: switch-on draw held, so its error is the true bias's wander).
 BIAS_ESTIMATORS = ("kf", "ks", "window", "ks_run", "window_run", "window_stream", "drawn")
@@ -102,7 +105,7 @@ def register(sub) -> None:
                                    "over averaging angles of 0.001-1 deg beside its Gaussian bound, the gyro-bias "
                                    "estimates against the true wandering bias, the Allan deviation of each "
                                    "estimator's error, and the table's true rate stability under gyro, "
-                                   "encoder-position and windowed-ML feedback; CSVs and plots.")
+                                   "encoder-position, windowed-ML rate and windowed-ML position feedback; CSVs and plots.")
     p.add_argument("--grades", nargs="+", default=["nav-fog", "tactical-fog"], metavar="GRADE",
                    help="gyro grades (default nav-fog tactical-fog)")
     p.add_argument("--runs", type=int, default=3, help="closed-loop runs per grade and rate (default 3)")
@@ -148,17 +151,22 @@ def _config(suite, w: float, seed, span: float, feedback: str) -> str:
 
     from ratetable.units import DEG
 
+    def toml(v):
+        return ("true" if v else "false") if isinstance(v, bool) else json.dumps(v)
+
     if feedback == "gyro":
         fb = 'feedback = "gyro_w"\n'
     elif feedback == "position":
-        def toml(v):
-            return ("true" if v else "false") if isinstance(v, bool) else json.dumps(v)
-
         fb = 'feedback = "gyro_w"\n[controller]\n' + "".join(f"{k} = {toml(v)}\n" for k, v in POSITION_PI.items())
     elif feedback == "window":
         fb = 'feedback = "w_est"\n[fusion]\nestimator = "window"\nacc_c = false\n'
+    elif feedback == "window_position":
+        law = {**POSITION_PI, "angle_feedback": "phi_est"}
+        fb = ('feedback = "w_est"\n[controller]\n' + "".join(f"{k} = {toml(v)}\n" for k, v in law.items())
+              + '[fusion]\nestimator = "window"\nacc_c = false\n')
     else:
-        raise ValueError(f"lowrate-study: feedback must be 'gyro', 'position' or 'window', got {feedback!r}")
+        raise ValueError(f"lowrate-study: feedback must be 'gyro', 'position', 'window' or 'window_position', "
+                         f"got {feedback!r}")
     return (f'[run]\nname = "lowrate"\n[loop]\nrate = {1 / T0:g}\n{fb}'
             f'[sensors]\nenabled = true\nseed = {int(seed)}\ngyro = "{suite.gyro.name}"\n'
             f'encoder = "{suite.encoder.name}"\n[reference]\nsettle = 0.0\nsegments = [\n'
@@ -363,7 +371,7 @@ def run(args) -> int:
             bias.setdefault((g, rate, ang, name), []).extend(v)
         for name, v in res["allan"].items():
             allan.setdefault((g, rate, name), (res["m"], []))[1].append(v)
-        for fb in ("position", "window"):
+        for fb in ("position", "window", "window_position"):
             for ang, v in _feedback_run(fmu, suite, rate * DEG, seed, span, fb).items():
                 errs.setdefault((g, rate, ang, f"stab_{fb}"), []).extend(v)
     rows, brows, arows = [], [], []
@@ -403,8 +411,8 @@ def run(args) -> int:
     _print_table(rows, brows, args.grades)
     _plot(rows, args.grades, out / "study.png")
     _plot_allan(arows, args.grades, out / "allan.png")
-    print(f"{len(jobs)} runs ({args.runs} per grade and rate, each also flown under encoder-position and "
-          f"windowed-ML feedback), span {span:g} s each, in {time.perf_counter() - t_start:.0f} s; wrote "
+    print(f"{len(jobs)} runs ({args.runs} per grade and rate, each also flown under encoder-position, "
+          f"windowed-ML rate and windowed-ML position feedback), span {span:g} s each, in {time.perf_counter() - t_start:.0f} s; wrote "
           + ", ".join(str(out / f) for f in ("study.csv", "bias.csv", "allan.csv", "study.png", "allan.png")))
     return 0
 
@@ -434,6 +442,19 @@ def _bias_bound(gyro, encoder, L: float) -> float:
     return (1.0 / var + 3.0 / gyro.bias_bound**2) ** -0.5
 
 
+def _ratio(d: dict):
+    """``stab_window_position / min(stab_gyro, stab_position)`` of one cell's rows and its Monte Carlo error
+    (the two RMS's standard errors combined as independent relative errors), or None."""
+    keys = ("stab_gyro", "stab_position", "stab_window_position")
+    if not all(k in d and d[k]["windows"] for k in keys):
+        return None
+    best = min((d["stab_gyro"], d["stab_position"]), key=lambda r: r["rms_pct"])
+    num = d["stab_window_position"]
+    q = num["rms_pct"] / best["rms_pct"]
+    rel = math.hypot(num["rms_se_pct"] / num["rms_pct"], best["rms_se_pct"] / best["rms_pct"])
+    return q, q * rel
+
+
 def _print_table(rows, brows, grades) -> None:
     def f(v):
         return "-" if not math.isfinite(v) else f"{v:.3g}"
@@ -454,16 +475,21 @@ def _print_table(rows, brows, grades) -> None:
             print(f"| {rate:g} | {ang:g} | {rs[0]['window_s']:.3g} | {n} | "
                   + " | ".join(f(r["rms_pct"]) for r in rs) + f" | {f(rs[0]['bound_pct'])} |")
         print(f"\n{g}: the table's true rate stability (true mean rate over the angle vs the commanded), RMS %,"
-              f" under PI on gyro_w, the position PI on enc_phi and PI on the windowed-ML estimate")
-        print("| rate deg/s | angle deg | n | gyro_w feedback | enc_phi position | window feedback |")
-        print("|---|---|---|---|---|---|")
+              f" under PI on gyro_w, the position PI on enc_phi, PI on the windowed-ML rate and the position PI on "
+              f"the windowed-ML rate and angle; the last over the better of the first two, with its Monte Carlo "
+              f"error (delta method)")
+        print("| rate deg/s | angle deg | n | gyro_w feedback | enc_phi position | window feedback | "
+              "window position | ratio |")
+        print("|---|---|---|---|---|---|---|---|")
         st: dict = {}
         for r in rows:
             if r["grade"] == g and r["estimator"] in STABILITY and r["windows"]:
                 st.setdefault((r["rate_dps"], r["angle_deg"]), {})[r["estimator"]] = r
         for (rate, ang), d in st.items():
+            q = _ratio(d)
             print(f"| {rate:g} | {ang:g} | {max(x['windows'] for x in d.values())} | "
-                  + " | ".join(f(d[k]["rms_pct"]) if k in d else "-" for k in STABILITY) + " |")
+                  + " | ".join(f(d[k]["rms_pct"]) if k in d else "-" for k in STABILITY)
+                  + (f" | {q[0]:.2f} ± {q[1]:.2f} |" if q else " | - |"))
         print(f"\n{g}: gyro bias estimate against the true bias's mean over the window, RMS deg/h "
               f"(drawn: the switch-on draw, i.e. the wander)")
         print("| rate deg/s | angle deg | n | " + " | ".join(BIAS_ESTIMATORS) + " | bound | prior |")
@@ -515,12 +541,16 @@ def _plot(rows, grades, path) -> None:
                 pts = [(r["angle_deg"], r["rms_pct"]) for r in sel if r["estimator"] == name and r["windows"]]
                 if pts:
                     ax.loglog(*zip(*pts), marker="o", label=name)
+            for name, mk in zip(STABILITY, "sDvP"):
+                pts = [(r["angle_deg"], r["rms_pct"]) for r in sel if r["estimator"] == name and r["windows"]]
+                if pts:
+                    ax.loglog(*zip(*pts), marker=mk, ls=":", label=name)
             bd = sorted({(r["angle_deg"], r["bound_pct"]) for r in sel if r["windows"]})
             if bd:
                 ax.loglog(*zip(*bd), "k--", label="bound")
             ax.set_title(f"{g}, {rate:g} deg/s", fontsize=9)
             ax.set_xlabel("averaging angle [deg]")
-            ax.set_ylabel("RMS error of mean rate [%]")
+            ax.set_ylabel("RMS error of mean rate [%]\n(dotted: table's true rate)")
             ax.grid(True, which="both", alpha=0.3)
     axes[0][0].legend(fontsize=7)
     save_figure(fig, path)

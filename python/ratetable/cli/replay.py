@@ -3,8 +3,9 @@
 The run's resolved config (``RUN_DIR/config.toml``) is run again with
 ``[source] kind = "recorded"`` on the folder's frames (all of them, or up
 to the last complete chunk of a run cut short), into a new run folder
-``<out>/<stamp>_<name>-replay/``; the replayed ``w_est`` is then compared
-sample by sample with the live one.  Identical means bit for bit.
+``<out>/<stamp>_<name>-replay/``; the replayed ``w_est`` (and ``phi_est``, the
+angle estimate of an estimator that has one) is then compared sample by sample
+with the live one.  Identical means bit for bit.
 """
 
 from __future__ import annotations
@@ -59,16 +60,21 @@ def run(args) -> int:
         print(f"the live run had no fused estimate (feedback = {cfg.loop['feedback']!r}): the replay's is in "
               f"{res.run_dir}; nothing to compare")
         return 0
-    live = np.concatenate([b["w_est"] for b in src.batches()])
-    again = np.concatenate([b["w_est"] for b in res.recording.batches()])
-    n = min(live.size, again.size)
-    same = np.array_equal(live[:n], again[:n]) and live.size == again.size
-    if same:
-        print(f"w_est: {n} samples, bit-identical to the live run")
-        return 0
-    bad = np.flatnonzero(live[:n] != again[:n])
-    k = int(bad[0]) if bad.size else n
-    print(f"w_est differs: {bad.size} of {n} samples (first at sample {k}"
-          + (f": live {live[k]!r}, replay {again[k]!r}" if bad.size else f"; lengths {live.size} vs {again.size}")
-          + ")")
-    return 1
+    code = 0
+    for col in ("w_est", "phi_est"):
+        if col == "phi_est" and col not in src.columns:
+            continue
+        live = np.concatenate([b[col] for b in src.batches()])
+        again = np.concatenate([b[col] for b in res.recording.batches()])
+        n = min(live.size, again.size)
+        same = np.array_equal(live[:n], again[:n]) and live.size == again.size
+        if same:
+            print(f"{col}: {n} samples, bit-identical to the live run")
+            continue
+        bad = np.flatnonzero(live[:n] != again[:n])
+        k = int(bad[0]) if bad.size else n
+        print(f"{col} differs: {bad.size} of {n} samples (first at sample {k}"
+              + (f": live {live[k]!r}, replay {again[k]!r}" if bad.size else f"; lengths {live.size} vs {again.size}")
+              + ")")
+        code = 1
+    return code

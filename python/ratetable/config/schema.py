@@ -167,8 +167,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "k_z": Key("float", None, "V/rad", "LQR gain on the rate-error integral (lqr, required; position mode: "
                     "on the angle-error integral, V/(rad.s))"),
         "k_phi": Key("float", None, "V/rad", "LQR angle gain (lqr position mode, required)"),
-        "angle_feedback": Key("str", None, "", "angle measurement of the position mode (absent: enc_phi)",
-                              choices=("enc_phi", "phi")),
+        "angle_feedback": Key("str", None, "", "angle measurement of the position mode (absent: enc_phi; "
+                              "phi_est: the estimator's angle, with feedback = 'w_est' and estimator = 'window')",
+                              choices=("enc_phi", "phi", "phi_est")),
         "v_limit": Key("float", C["v_limit"], "V", "command clamp", _positive),
         "t_track": Key("float", C["t_track"], "s", "anti-windup tracking time constant (>= loop period)",
                        _positive),

@@ -46,8 +46,9 @@ INPUT_NAMES = ("v_cmd", "tau_dist")
 #: Rate feedback signals a designed controller may use, and the model output each stands for.
 #: ``w_est`` (a fused rate estimate) is modelled as the true rate: an estimator without lag.
 RATE_FEEDBACK = {"w": "w", "gyro_w": "gyro_w", "w_est": "w"}
-#: Angle feedback signals (position-synchronised modes).
-ANGLE_FEEDBACK = {"phi": "phi", "enc_phi": "enc_phi"}
+#: Angle feedback signals (position-synchronised modes).  ``phi_est`` (an estimator's angle, the windowed
+#: ML's: :meth:`ratetable.estimators.window.WindowRateEstimator.angle`) is modelled as the true angle.
+ANGLE_FEEDBACK = {"phi": "phi", "enc_phi": "enc_phi", "phi_est": "phi"}
 
 
 @dataclass(frozen=True)

@@ -32,6 +32,14 @@ solve (the inverse Hessian of its objective at its solution: the past summarised
 window exact); between solves it answers every period with the gyro corrected by the current estimates,
 ``w = (y - b) / (1 + s)``.  The solve runs inside the ``update`` of the period that completes a window:
 latency zero periods, that period's update costs the solve (``bench/window.py``).
+
+The streaming form also answers the angle every period (:meth:`WindowRateEstimator.angle`, the loop's
+``phi_est``, fed back by ``[controller] angle_feedback = "phi_est"``): at a solve the window's angle at its
+last sample (the current one: latency zero periods, like the rate), between solves that angle propagated
+by the corrected gyro rate (trapezoid, ``phi += T (w_prev + w) / 2``), so the angle between solves carries
+the gyro's angle random walk and the bias estimate's error times the time since the solve.  Before the
+first solve it is the calibrated encoder reading of the period, ``enc_phi - dA0(enc_phi)`` (no encoder:
+the gyro integrated from 0).
 """
 
 from __future__ import annotations
@@ -471,6 +479,8 @@ class WindowRateEstimator(StreamingEstimator):
         self.failed = 0
         self.notes = ""
         self.last_solution: WindowSolution | None = None
+        self._phi = math.nan       # the angle estimate of the last sample [rad] (angle())
+        self._w_prev = math.nan    # the rate answered at the previous sample (the angle's propagation)
 
     def _rate(self, frame) -> float | None:
         m = self.model
@@ -491,7 +501,8 @@ class WindowRateEstimator(StreamingEstimator):
         self._buf.append(frame)
         self.k += 1
         flags = []
-        if len(self._buf) == self.every:
+        solved = len(self._buf) == self.every
+        if solved:
             self._solve()
         w = self._rate(frame)
         if w is None:
@@ -501,6 +512,7 @@ class WindowRateEstimator(StreamingEstimator):
                 w = self._w
                 flags.append("held")
         self._w = w
+        self._propagate_angle(frame, w, solved)
         status = dict.fromkeys(m.unavailable, "unavailable")
         for s in (*m.encs, *m.gyros, *m.tans):
             y = frame.get(s.channel)
@@ -510,6 +522,36 @@ class WindowRateEstimator(StreamingEstimator):
         sd = math.sqrt(sum(1.0 / x**2 for x in m.sig_g) ** -1) if m.gyros else math.nan
         return make_estimate(w, "window", w - 1.96 * sd, w + 1.96 * sd, status=status, flags=tuple(flags),
                              notes=m.unavailable)
+
+    def _propagate_angle(self, frame, w: float, solved: bool) -> None:
+        """The angle of this sample (module docstring): the solve's last angle, else the previous propagated by
+        the trapezoid of the answered rates; before the first solve the calibrated encoder reading."""
+        m = self.model
+        if solved:
+            self._phi = float(self.last_solution.phi[-1])
+        elif self.last_solution is None:
+            z = math.nan
+            for e in m.encs:
+                y = frame.get(e.channel)
+                if y is not None and math.isfinite(float(y)):
+                    y = float(y)
+                    g = e.grade
+                    z = y - float(dA0(y, g.harmonics_A, g.harmonics_B)) if e.correct_systematic else y
+                    break
+            if math.isfinite(z):
+                self._phi = z
+            elif not math.isfinite(self._phi):
+                self._phi = 0.0 if not m.encs else math.nan
+            else:
+                self._phi += 0.5 * m.T0 * (self._w_prev + w)
+        else:
+            self._phi += 0.5 * m.T0 * (self._w_prev + w)
+        self._w_prev = w
+
+    def angle(self) -> float:
+        """The angle estimate of the last updated sample [rad] (the loop's ``phi_est``; module docstring).
+        NaN before any encoder reading arrived when there is an encoder."""
+        return self._phi
 
     def skip(self, frame: Mapping[str, float]):
         """The frame of this sample was lost: its readings (NaN) leave the window's likelihood; the rate is held."""

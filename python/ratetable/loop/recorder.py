@@ -32,9 +32,9 @@ UNITS = {
     "n_enc": "rad", "n_gyro": "rad/s", "n_at": "1", "n_ac": "1",
     "phi": "rad", "w": "rad/s", "a": "rad/s2", "i_motor": "A",
     "enc_phi": "rad", "gyro_w": "rad/s", "acc_t": "1", "acc_c": "1",
-    "w_est": "rad/s", "segment": "1",
+    "w_est": "rad/s", "phi_est": "rad", "segment": "1",
 }
-#: Column order of the CSV (``w_est`` only when present).
+#: Column order of the CSV (``w_est``, ``phi_est`` only when present).
 COLUMNS = tuple(UNITS)
 
 

@@ -8,11 +8,13 @@ Period ``k`` (``t_k`` the frame's time), in this order:
    returns False has no frame for the period (a real table's link lost it):
    the row keeps the time and NaN readings, steps 2-4 are skipped;
 2. optional rate estimator: ``w_est = estimator.update_rate(frame)`` (``update(frame).w`` when it has
-   no ``update_rate``; previous value held if not finite);
+   no ``update_rate``; previous value held if not finite); an estimator with an angle estimate
+   (``angle()``, e.g. the windowed ML) also gives ``phi_est = estimator.angle()`` (held alike), the angle
+   a position mode feeds back with ``angle_feedback = "phi_est"``;
 3. ``v = controller.update(t_k, frame)``;
 4. ``source.write(v)``: the command held over the period (a simulated table
    integrates to ``t_{k+1}``; a real one sends it);
-5. record ``w_ref``, ``v_cmd`` and ``w_est`` of sample ``k``; a full chunk
+5. record ``w_ref``, ``v_cmd`` and ``w_est`` (and ``phi_est``) of sample ``k``; a full chunk
    goes to the recorder (a run folder on disk, or memory), so a run's
    memory does not grow with its length.
 
@@ -34,7 +36,7 @@ the periods before it recorded, and is raised.
 The loop knows nothing of FMUs, solvers or sockets: it sees the source's
 lifecycle (:mod:`ratetable.source.base`) and its declared channels.  The
 frame a controller or estimator gets is a plain ``{name: value}`` mapping of
-the frame's readings and truth (and ``w_est`` when an estimator runs), built
+the frame's readings and truth (and ``w_est``, ``phi_est`` when an estimator runs), built
 from the block row the source wrote in place.
 """
 
@@ -69,7 +71,7 @@ class LoopRunner:
     source : the table (:class:`ratetable.source.base.TableSource`), configured or stopped.
     controller : see :class:`ratetable.loop.protocol.Controller`; its ``dt`` is the loop period.
     rate : loop rate [Hz]; if given, must equal ``1 / controller.dt``.
-    estimator : optional rate estimator feeding ``frame["w_est"]``
+    estimator : optional rate estimator feeding ``frame["w_est"]`` (and ``frame["phi_est"]`` when it has ``angle()``)
         (its ``reset()``, if any, is called at the start of every run).
     progress : optional callable ``(k, n)`` called every 1000 periods.
     compiled : run a built-in law inside the source's compiled period loop where it applies (default);
@@ -92,6 +94,10 @@ class LoopRunner:
         self.source, self.controller = source, controller
         self.estimator, self.progress = estimator, progress
         self.compiled = bool(compiled)
+        if getattr(controller, "angle_feedback", None) == "phi_est" and not callable(getattr(estimator, "angle", None)):
+            raise ConfigError(f"angle feedback 'phi_est' is an estimator's angle estimate: the loop's estimator "
+                              f"{type(estimator).__name__ if estimator is not None else 'None'} has none "
+                              f"(no angle(); the windowed ML, [fusion] estimator = 'window', has one)")
         #: why the last run did not use the compiled period loop ("" when it did)
         self.compiled_reason = ""
 
@@ -132,13 +138,17 @@ class LoopRunner:
         if callable(reset_estimator):
             reset_estimator()
         has_est = self.estimator is not None
+        has_phi = has_est and callable(getattr(self.estimator, "angle", None))
         columns = [("t", "s")] + [(c.name, c.unit) for c in src.channels] + [("w_ref", "rad/s"),
                                                                             (src.command.name, src.command.unit)]
         if has_est:
             columns.append(("w_est", "rad/s"))
+        if has_phi:
+            columns.append(("phi_est", "rad"))
         sink.begin(columns, {"source": src.describe(), "loop": {"rate_hz": 1.0 / dt, "planned": n}})
         self._stop = [False]
         self._w_held = [math.nan]
+        self._phi_held = [math.nan]
         src.activate()
         law = self._compiled_law()
         k, state, error = 0, "complete", None
@@ -149,14 +159,17 @@ class LoopRunner:
                 block = FrameBlock(src.channels, m, k0=k)
                 w_ref, v_cmd = np.full(m, np.nan), np.zeros(m)
                 w_est = np.full(m, np.nan) if has_est else None
+                phi_est = np.full(m, np.nan) if has_phi else None
                 if law is not None:
                     done, error = self._periods_compiled(law, m, block, w_ref, v_cmd, k, n)
                 else:
-                    done, error = self._periods(m, block, w_ref, v_cmd, w_est, k, n)
+                    done, error = self._periods(m, block, w_ref, v_cmd, w_est, k, n, phi_est)
                 stopped = self._stop[0] and done < m
                 cols = [block.data[:done, j] for j in range(block.data.shape[1])] + [w_ref[:done], v_cmd[:done]]
                 if has_est:
                     cols.append(w_est[:done])
+                if has_phi:
+                    cols.append(phi_est[:done])
                 sink.append(cols)
                 self._chunk_events(sink, block, done, v_cmd)
                 k += done
@@ -250,7 +263,7 @@ class LoopRunner:
             for ev in check(block, done):
                 sink.event(**ev)
 
-    def _periods(self, m, block, w_ref, v_cmd, w_est, k0, n):
+    def _periods(self, m, block, w_ref, v_cmd, w_est, k0, n, phi_est=None):
         """Periods ``k0 .. k0 + m - 1`` into the chunk; returns (periods done, the exception that ended it)."""
         read, write = self.source.read, self.source.write
         update, ctrl = self.controller.update, self.controller
@@ -271,6 +284,8 @@ class LoopRunner:
                 est_update = lambda frame: upd(frame).w  # noqa: E731
         isfinite = math.isfinite
         held = self._w_held  # the last finite estimate, kept across chunks
+        est_angle = getattr(est, "angle", None) if phi_est is not None else None
+        held_phi = self._phi_held
         i = 0
         try:
             for i in range(m):
@@ -290,6 +305,11 @@ class LoopRunner:
                                               f"(no skip(frame)); sample {k0 + i} at t = {data[i, 0]!r} s")
                         skip(dict(zip(names, data[i].tolist())))
                         w_est[i] = held[0]
+                        if est_angle is not None:
+                            p = est_angle()
+                            if isfinite(p):
+                                held_phi[0] = p
+                            phi_est[i] = held_phi[0]
                     continue
                 row = data[i].tolist()
                 tk = row[0]
@@ -300,6 +320,11 @@ class LoopRunner:
                     if isfinite(w):
                         held[0] = w
                     meas["w_est"] = w_est[i] = held[0]
+                    if est_angle is not None:
+                        p = est_angle()
+                        if isfinite(p):
+                            held_phi[0] = p
+                        meas["phi_est"] = phi_est[i] = held_phi[0]
                 v = update(tk, meas)
                 write(v)
                 v_cmd[i] = v
