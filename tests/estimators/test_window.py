@@ -295,3 +295,110 @@ def test_the_gain_over_the_kalman_smoother_is_the_encoder_law():
     rms = {k: math.sqrt(np.mean(np.square(v))) for k, v in err.items()}
     assert rms["mix"] < 0.8 * rms["gauss"], rms
     assert abs(rms["gauss"] / rms["ks"] - 1) < 0.15, rms
+
+
+_POSITION_RUN = """
+[run]
+name = "phi-est"
+[loop]
+rate = 1000
+feedback = "{feedback}"
+[controller]
+kind = "pi"
+mode = "position"
+kp = 80.0
+ki = 1600.0
+angle_feedback = "phi_est"
+feedforward = false
+[fusion]
+estimator = "{estimator}"
+acc_c = false
+[sensors]
+enabled = true
+seed = 21
+gyro = "nav-fog"
+encoder = "encoder-0.3as"
+[reference]
+settle = 0.0
+segments = [
+  {{kind = "ramp", rate_dps = 0.01, duration = 0.2}},
+  {{kind = "hold", rate_dps = 0.01, duration = 2.5}},
+]
+"""
+
+
+def test_the_window_angle_fed_back_beats_the_encoder_reading_and_replays(table_fmu):
+    """The position PI on the window's angle (``angle_feedback = "phi_est"``), FMU plant, nav FOG, 0.3-arcsec
+    encoder, 0.01 deg/s: over the settled part (after 0.7 s, ~20 solves) the RMS of ``phi_est - phi`` is below
+    half the encoder's per-reading error s.d. ``sigma_e`` (its law over the circle; the run's own calibrated
+    readings ``enc_phi - dA0 - phi`` within 20 % of it, the independent reference).  Between solves the angle
+    is the gyro's integral, so its mean-square error grows by the angle random walk: MSE at the last period of
+    a cycle minus MSE at its first within 0.35-2.5 x of ``N^2 (every - 1) T`` (a chi-square of ~20 cycles,
+    its s.d. ~0.3 relative).  A fresh estimator replayed on the recorded readings gives ``w_est`` and
+    ``phi_est`` bit for bit."""
+    from ratetable.compose import build_run
+    from ratetable.config.loader import loads
+    from ratetable.sensors import NAV_FOG
+
+    T = 1e-3
+    with build_run(loads(_POSITION_RUN.format(feedback="w_est", estimator="window"), "<t>"),
+                   fmu_path=table_fmu) as run_:
+        rec = run_.execute()
+        est = run_.estimator
+        # replay: a fresh run of the same estimator on the recorded readings
+        chans = est.channels_read()
+        est.reset()
+        w_again, phi_again = [], []
+        for row in zip(rec.t.tolist(), *(np.asarray(rec[c]).tolist() for c in chans)):
+            frame = dict(zip(("t", *chans), row))
+            w_again.append(est.update_rate(frame))
+            phi_again.append(est.angle())
+    assert np.array_equal(np.array(w_again), rec["w_est"])
+    assert np.array_equal(np.array(phi_again), rec["phi_est"])
+    k = np.arange(rec.t.size)
+    late = k >= 700
+    e = (rec["phi_est"] - rec["phi"]) / (DEG / 3600)
+    enc = np.asarray(rec["enc_phi"])
+    z = enc - dA0(enc, ENCODER_03.harmonics_A, ENCODER_03.harmonics_B)
+    e_enc = (z - rec["phi"]) / (DEG / 3600)
+    sigma_e = math.sqrt(ENCODER_03.error_law().var()) / (DEG / 3600)
+    assert abs(float(np.sqrt(np.mean(e_enc[late] ** 2))) / sigma_e - 1) < 0.2
+    rms = float(np.sqrt(np.mean(e[late] ** 2)))
+    assert rms < 0.5 * sigma_e, (rms, sigma_e)
+    # the solve is in the update of the period that completes a window: periods every-1, 2 every-1, ...
+    every = est.every
+    first = late & (k % every == every - 1)
+    last = late & (k % every == every - 2)
+    growth = float(np.mean(e[last] ** 2) - np.mean(e[first] ** 2)) * (DEG / 3600) ** 2
+    arw = NAV_FOG.arw ** 2 * (every - 1) * T
+    print(f"phi_est rms {rms:.4f} as, sigma_e {sigma_e:.4f} as, growth / N^2 (every - 1) T = {growth / arw:.2f}")
+    assert 0.35 < growth / arw < 2.5, (growth, arw)
+
+
+@pytest.mark.parametrize("feedback, estimator, pattern", [
+    ("gyro_w", "window", r"\[controller\] angle_feedback: 'phi_est' .* needs \[loop\] feedback = 'w_est'"),
+    ("w_est", "kalman", r"\[controller\] angle_feedback: 'phi_est' needs an estimator with an angle.*'kalman'"),
+])
+def test_phi_est_without_an_angle_estimator_is_refused(table_fmu, feedback, estimator, pattern):
+    from ratetable.compose import build_run
+    from ratetable.config.loader import loads
+    from ratetable.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=pattern):
+        build_run(loads(_POSITION_RUN.format(feedback=feedback, estimator=estimator), "<t>"), fmu_path=table_fmu)
+
+
+def test_the_loop_refuses_phi_est_without_an_angle():
+    """The loop runner itself (no config): a law on ``phi_est`` with no estimator, or one without ``angle()``."""
+    from ratetable.control.controllers import PositionPIController
+    from ratetable.errors import ConfigError
+    from ratetable.estimators.kalman import KalmanRateEstimator
+    from ratetable.loop.runner import LoopRunner
+
+    T = 1e-3
+    law = PositionPIController(lambda t: 0.0, T, kp=80.0, ki=1600.0, angle_feedback="phi_est", feedforward="none")
+    with pytest.raises(ConfigError, match="angle feedback 'phi_est'.*None has none"):
+        LoopRunner(None, law)
+    kf = KalmanRateEstimator([EncoderRate(ENCODER_5, T), GyroRate(MEMS_GYRO, T)], T0=T)
+    with pytest.raises(ConfigError, match="KalmanRateEstimator has none"):
+        LoopRunner(None, law, estimator=kf)
