@@ -144,9 +144,10 @@ def _bound(gyro, encoder, w: float, L: float) -> float:
 
 def _config(suite, w: float, seed, span: float, feedback: str) -> str:
     """The run config of one study run: ``feedback`` "gyro" (the built-in PI on ``gyro_w``), "position"
-    (the position-synchronised PI, :data:`POSITION_PI`: rate term on ``gyro_w``, angle term on ``enc_phi``)
-    or "window" (the built-in PI on the windowed-ML estimate ``w_est``, accelerometers' centripetal channel
-    not fused)."""
+    (the position-synchronised PI, :data:`POSITION_PI`: rate term on ``gyro_w``, angle term on ``enc_phi``),
+    "window" (the built-in PI on the windowed-ML estimate ``w_est``, accelerometers' centripetal channel
+    not fused) or "window_position" (:data:`POSITION_PI` on the windowed ML's ``w_est`` and its angle
+    ``phi_est``)."""
     import json
 
     from ratetable.units import DEG
@@ -187,7 +188,7 @@ def _stability(rec, w: float, span: float) -> dict:
 
 
 def _feedback_run(fmu, suite, w: float, seed, span: float, feedback: str) -> dict:
-    """:func:`_stability` of a run with ``feedback`` "position" or "window" (:func:`_config`)."""
+    """:func:`_stability` of a run with ``feedback`` "position", "window" or "window_position" (:func:`_config`)."""
     from ratetable.compose import build_run
     from ratetable.config.loader import loads
 
