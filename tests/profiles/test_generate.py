@@ -267,3 +267,21 @@ def test_down_ramp_after_up_ramp_stays_between_the_rates(plant):
         assert -1e-3 * w < r.profile.w_ref.min() and r.profile.w_ref.max() < (1 + 1e-3) * w
     prof = up.profile.then(down.profile)
     assert prof.duration == pytest.approx(2 * T)
+
+
+def test_quintic_from_is_the_time_reversed_ramp():
+    # the exit ramp's guess (kinematics.quintic_from): starts at (w0, a0, j = 0), ends at rest at w1; checked
+    # against its own derivatives and integral by finite differences / the trapezoid rule, not its formulas
+    from scipy.integrate import cumulative_trapezoid
+
+    from ratetable.profiles.kinematics import quintic_from
+
+    w0, a0, w1, T, phi0 = 0.3, -4.0, -0.2, 0.4, 1.5
+    q = quintic_from(w0, a0, w1, T, n=40001, phi0=phi0)
+    assert (q.t[0], q.t[-1]) == (0.0, T)
+    assert abs(q.w[0] - w0) < 1e-15 and abs(q.a[0] - a0) < 1e-12 and abs(q.j[0]) < 1e-9
+    assert abs(q.w[-1] - w1) < 1e-15 and abs(q.a[-1]) < 1e-12 and abs(q.j[-1]) < 1e-9
+    h = q.t[1] - q.t[0]
+    assert np.abs(np.gradient(q.w, h)[1:-1] - q.a[1:-1]).max() < 1e-6 * np.abs(q.a).max()
+    assert np.abs(np.gradient(q.a, h)[1:-1] - q.j[1:-1]).max() < 1e-6 * np.abs(q.j).max()
+    assert np.abs(phi0 + cumulative_trapezoid(q.w, q.t, initial=0.0) - q.phi).max() < 1e-9

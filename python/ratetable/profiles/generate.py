@@ -45,7 +45,7 @@ import numpy as np
 from ratetable.errors import ConfigError
 from ratetable.profiles.errors import InfeasibleProfileError, ProfileSolverError
 from ratetable.profiles.inverse import inverse_dynamics
-from ratetable.profiles.kinematics import Trajectory, quintic_to, scurve, smoothstep
+from ratetable.profiles.kinematics import Trajectory, quintic_from, quintic_to, scurve, smoothstep
 from ratetable.profiles.limits import (LIMIT_NAMES, Limits, check_rate_holdable, current_limited_acceleration,
                                        time_lower_bound)
 from ratetable.profiles.ocp import OcpResult, get_problem, substeps_for
@@ -559,7 +559,8 @@ def sine(plant: SymbolicPlant, amplitude: float, frequency: float, cycles: int =
     traj = Trajectory(t, phi_s + traj_rel[0], *traj_rel[1:])
     body, pk_body = _hold_profile(plant, limits, traj, what)
     x_end, _ = _start_state(plant, float(traj.phi[-1]), offset, a_s, 0.0)
-    exit_guess = lambda n: smoothstep(offset, offset, ramp, n=n, phi0=float(traj.phi[-1]))  # noqa: E731
+    # the exit ramp's guess likewise leaves the sine's end state (acceleration a_s) instead of sitting on the offset
+    exit_guess = lambda n: quintic_from(offset, a_s, offset, ramp, n=n, phi0=float(traj.phi[-1]))  # noqa: E731
     r_out, res_out, _, _, p_out, pk_out = _min_jerk_ocp(plant, limits, x_end, 0.0, (offset, 0.0, 0.0), ramp, N,
                                       what + " (exit ramp)", warm, ("sine-exit", (offset, a_s, ramp), (amplitude, a_s, ramp)), exit_guess)
     out = p_in.then(body).then(p_out)

@@ -125,6 +125,17 @@ def quintic_to(w0: float, w1: float, a1: float, T: float, n: int = 201, phi0: fl
     return Trajectory(tq, phi, w, a, j)
 
 
+def quintic_from(w0: float, a0: float, w1: float, T: float, n: int = 201, phi0: float = 0.0) -> Trajectory:
+    """Quintic rate ramp ``w0 -> w1`` in ``T`` [s] from acceleration ``a0`` [rad/s^2] and zero jerk to rest:
+    :func:`quintic_to` run backwards in time, ``w(t) = w1 - e(T - t)`` with ``e = quintic_to(0, w1 - w0, a0,
+    T)`` (so ``a(t) = e'(T - t)``, ``j(t) = -e''(T - t)``, ``phi(t) = phi0 + w1 t - (E(T) - E(T - t))``, ``E`` the
+    integral of ``e``)."""
+    e = quintic_to(0.0, w1 - w0, a0, T, n=n)
+    tq = e.t
+    phi = phi0 + w1 * tq - (e.phi[-1] - e.phi[::-1])
+    return Trajectory(tq, phi, w1 - e.w[::-1], e.a[::-1].copy(), -e.j[::-1])
+
+
 def smoothstep(w0: float, w1: float, T: float, n: int = 201, phi0: float = 0.0,
                t: np.ndarray | None = None) -> Trajectory:
     """Quintic rate ramp ``w0 -> w1`` in ``T`` [s] with zero acceleration and jerk at the ends."""
