@@ -40,6 +40,19 @@ def random_problem(rng: np.random.Generator, n_samples: int, magnitude: bool = T
     return sensors, w, y
 
 
+def wide_problem(rng: np.random.Generator, n_samples: int):
+    """A sharp random law beside 1-2 laws 30-1e4x wider (the first of them normal), and readings at random
+    true rates: ``(sensors, y)``."""
+    scale = float(rng.uniform(0.5, 3.0))
+    sensors = [SensorModel("sharp", random_law(rng, scale))]
+    for j in range(int(rng.integers(1, 3))):
+        ratio = 10.0 ** rng.uniform(1.5, 4.0)
+        law = Normal(0.0, ratio * scale) if j == 0 else random_law(rng, ratio * scale)
+        sensors.append(SensorModel(f"wide{j}", law))
+    w = rng.uniform(-15.0, 15.0, n_samples) * scale
+    return sensors, np.column_stack([w + s.law.rvs(n_samples, rng) for s in sensors])
+
+
 def exact_loglik(sensors, y_row, w):
     """Summed exact log-likelihood (the laws' own logpdf) at rates ``w`` (1-D)."""
     tot = np.zeros_like(w)

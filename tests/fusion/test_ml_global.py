@@ -96,21 +96,11 @@ def test_ml_is_global_maximiser_with_laws_100x_to_1e4x_wider(backend):
     cells (gaps up to 0.01 nats, positions off by up to 6 sharp features).
     1e4 cases, the tolerances of the test above.
     """
-    from ratetable.fusion import SensorModel
-    from ratetable.stats import Normal
-
-    from tests.fusion.cases import random_law
+    from tests.fusion.cases import wide_problem
 
     rng = np.random.default_rng(20261217)
     counts = []
     for _ in range(N_CONFIGS):
-        scale = float(rng.uniform(0.5, 3.0))
-        sensors = [SensorModel("sharp", random_law(rng, scale))]
-        for j in range(int(rng.integers(1, 3))):
-            ratio = 10.0 ** rng.uniform(1.5, 4.0)
-            law = Normal(0.0, ratio * scale) if j == 0 else random_law(rng, ratio * scale)
-            sensors.append(SensorModel(f"wide{j}", law))
-        w = rng.uniform(-15.0, 15.0, N_SAMPLES) * scale
-        y = np.column_stack([w + s.law.rvs(N_SAMPLES, rng) for s in sensors])
+        sensors, y = wide_problem(rng, N_SAMPLES)
         counts.append(_check(MaximumLikelihoodFusion(sensors, interval=False, backend=backend), sensors, y))
     _totals(counts)

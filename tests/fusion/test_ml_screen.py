@@ -35,22 +35,14 @@ from ratetable.fusion._likelihood import Likelihood
 from ratetable.fusion.gating import gate_batch
 from ratetable.fusion.io import read_sensors
 from ratetable.fusion.ml import HALF_CHI2_95
-from ratetable.stats import Normal
-from tests.fusion.cases import random_law, random_problem
+from tests.fusion.cases import random_problem, wide_problem
 
 SENSORS = Path(__file__).resolve().parents[2] / "python" / "ratetable" / "data" / "sensors_example.toml"
 N_CONFIGS, N_SAMPLES = 40, 200
 
 
 def _wide(rng):
-    scale = float(rng.uniform(0.5, 3.0))
-    sensors = [SensorModel("sharp", random_law(rng, scale))]
-    for j in range(int(rng.integers(1, 3))):
-        ratio = 10.0 ** rng.uniform(1.5, 4.0)
-        law = Normal(0.0, ratio * scale) if j == 0 else random_law(rng, ratio * scale)
-        sensors.append(SensorModel(f"wide{j}", law))
-    w = rng.uniform(-15.0, 15.0, N_SAMPLES) * scale
-    return sensors, np.column_stack([w + s.law.rvs(N_SAMPLES, rng) for s in sensors])
+    return wide_problem(rng, N_SAMPLES)
 
 
 def _suite(rng):
