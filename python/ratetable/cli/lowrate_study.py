@@ -506,52 +506,58 @@ def _print_table(rows, brows, grades) -> None:
                   + f" | {f(x['bound_dph'])} | {f(x['prior_dph'])} |")
 
 
-def _plot_allan(arows, grades, path) -> None:
-    from ratetable._plotting import pyplot, save_figure
+def _panels(grades):
+    """A figure with one log-log panel per grade (row) and rate (column), titled and gridded:
+    ``(fig, axes, [(ax, grade, rate), ...])``."""
+    from ratetable._plotting import pyplot
 
     plt = pyplot()
     fig, axes = plt.subplots(len(grades), len(RATES_DPS), figsize=(4 * len(RATES_DPS), 3.2 * len(grades)),
                              squeeze=False)
+    cells = []
     for i, g in enumerate(grades):
         for j, rate in enumerate(RATES_DPS):
             ax = axes[i][j]
-            for name in ALLAN_SERIES:
-                pts = [(r["tau_s"], r["adev_dph"]) for r in arows
-                       if r["grade"] == g and r["rate_dps"] == rate and r["estimator"] == name]
-                if pts:
-                    ax.loglog(*zip(*pts), marker=".", label=name, ls="--" if name == "bias_true" else "-")
             ax.set_title(f"{g}, {rate:g} deg/s", fontsize=9)
-            ax.set_xlabel("tau [s]")
-            ax.set_ylabel("Allan dev. of rate error [deg/h]")
             ax.grid(True, which="both", alpha=0.3)
+            cells.append((ax, g, rate))
+    return fig, axes, cells
+
+
+def _plot_allan(arows, grades, path) -> None:
+    from ratetable._plotting import save_figure
+
+    fig, axes, cells = _panels(grades)
+    for ax, g, rate in cells:
+        for name in ALLAN_SERIES:
+            pts = [(r["tau_s"], r["adev_dph"]) for r in arows
+                   if r["grade"] == g and r["rate_dps"] == rate and r["estimator"] == name]
+            if pts:
+                ax.loglog(*zip(*pts), marker=".", label=name, ls="--" if name == "bias_true" else "-")
+        ax.set_xlabel("tau [s]")
+        ax.set_ylabel("Allan dev. of rate error [deg/h]")
     axes[0][0].legend(fontsize=7)
     save_figure(fig, path)
 
 
 def _plot(rows, grades, path) -> None:
-    from ratetable._plotting import pyplot, save_figure
+    from ratetable._plotting import save_figure
 
-    plt = pyplot()
-    fig, axes = plt.subplots(len(grades), len(RATES_DPS), figsize=(4 * len(RATES_DPS), 3.2 * len(grades)),
-                             squeeze=False)
-    for i, g in enumerate(grades):
-        for j, rate in enumerate(RATES_DPS):
-            ax = axes[i][j]
-            sel = [r for r in rows if r["grade"] == g and r["rate_dps"] == rate]
-            for name in ESTIMATORS:
-                pts = [(r["angle_deg"], r["rms_pct"]) for r in sel if r["estimator"] == name and r["windows"]]
-                if pts:
-                    ax.loglog(*zip(*pts), marker="o", label=name)
-            for name, mk in zip(STABILITY, "sDvP"):
-                pts = [(r["angle_deg"], r["rms_pct"]) for r in sel if r["estimator"] == name and r["windows"]]
-                if pts:
-                    ax.loglog(*zip(*pts), marker=mk, ls=":", label=name)
-            bd = sorted({(r["angle_deg"], r["bound_pct"]) for r in sel if r["windows"]})
-            if bd:
-                ax.loglog(*zip(*bd), "k--", label="bound")
-            ax.set_title(f"{g}, {rate:g} deg/s", fontsize=9)
-            ax.set_xlabel("averaging angle [deg]")
-            ax.set_ylabel("RMS error of mean rate [%]\n(dotted: table's true rate)")
-            ax.grid(True, which="both", alpha=0.3)
+    fig, axes, cells = _panels(grades)
+    for ax, g, rate in cells:
+        sel = [r for r in rows if r["grade"] == g and r["rate_dps"] == rate]
+        for name in ESTIMATORS:
+            pts = [(r["angle_deg"], r["rms_pct"]) for r in sel if r["estimator"] == name and r["windows"]]
+            if pts:
+                ax.loglog(*zip(*pts), marker="o", label=name)
+        for name, mk in zip(STABILITY, "sDvP"):
+            pts = [(r["angle_deg"], r["rms_pct"]) for r in sel if r["estimator"] == name and r["windows"]]
+            if pts:
+                ax.loglog(*zip(*pts), marker=mk, ls=":", label=name)
+        bd = sorted({(r["angle_deg"], r["bound_pct"]) for r in sel if r["windows"]})
+        if bd:
+            ax.loglog(*zip(*bd), "k--", label="bound")
+        ax.set_xlabel("averaging angle [deg]")
+        ax.set_ylabel("RMS error of mean rate [%]\n(dotted: table's true rate)")
     axes[0][0].legend(fontsize=7)
     save_figure(fig, path)
