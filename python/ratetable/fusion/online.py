@@ -89,6 +89,7 @@ from ratetable.estimators.stream import StreamingEstimator
 from ratetable.fusion import METHODS, make_fusion
 from ratetable.fusion.base import _FLAG_TUPLES
 from ratetable.fusion.model import Estimate, SensorModel
+from ratetable.fusion.online_native import native_steps
 
 __all__ = ["FusedRateEstimator", "BINS_PER_OCTAVE", "COARSE"]
 
@@ -174,12 +175,18 @@ class FusedRateEstimator(StreamingEstimator):
         False: the reference path (``observe``, ``law_key``, the block's checked
         ``update``).  The two give the same estimates to the rounding of the
         encoder's ``dA0`` sum (tests/fusion/test_online_fast.py states the tolerance).
+    native : bool
+        With ``fast``: run each sample in one C call when every sensor estimator is a built-in one
+        (:mod:`ratetable.fusion.online_native`: the same arithmetic as the Python hot path, bit for bit);
+        False, or a user's estimator: the Python hot path.
     """
 
     def __init__(self, suite, *, method: str = D["method"], r: float = D["r"], w0: float = D["w0"],
                  sensors: Sequence[str] | None = None, gate: float = D["gate"], drop_ratio: float = D["drop_ratio"],
                  clk_bound: float = D["clk_bound"], max_blocks: int = D["max_blocks"], record: bool = True,
-                 fusion_options: Mapping | None = None, T0: float | None = None, fast: bool = True):
+                 fusion_options: Mapping | None = None, T0: float | None = None, fast: bool = True,
+                 native: bool = True):
+        self._nat = None
         if method not in METHODS:
             raise ConfigError(f"fusion method {method!r} unknown; choose one of {sorted(METHODS)}")
         if isinstance(suite, (list, tuple)):
@@ -236,6 +243,8 @@ class FusedRateEstimator(StreamingEstimator):
         self._drop_notes: dict = {}
         # the hot path's per-sensor state: (name, step, fine key -> sd, fine key -> (coarse key, coarse sd))
         self._steps = [(e.name, e.stepper(), {}, {}, e) for e in self._ests]
+        #: The C path (:class:`ratetable.fusion.online_native.NativeSteps`), or None: the Python paths.
+        self._nat = native_steps(self) if self.fast and native else None
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -249,11 +258,41 @@ class FusedRateEstimator(StreamingEstimator):
         self._cond = Conditions(self.T0, self.w0)
         for e in self._ests:
             e.start(self.w0)
+        if self._nat is not None:
+            self._nat.reset(self.w0)
         self.last = None  #: the last sample's :class:`~ratetable.fusion.Estimate`
         self.held = 0
         self._flag_counts: dict[str, int] = {}
         self._used_counts = dict.fromkeys(self.sensors, 0)
         self._hist: dict[str, list] = {"w_est": [], "sd_pred": [], "flags": []}
+
+    # the run's counts: in C on the native path
+    @property
+    def k(self) -> int:
+        """Samples since :meth:`reset` (lost ones included)."""
+        return self._k if self._nat is None else self._nat.counts()["k"]
+
+    @k.setter
+    def k(self, v: int) -> None:
+        self._k = v
+
+    @property
+    def held(self) -> int:
+        """Samples whose estimate was held (the block gave none)."""
+        return self._held if self._nat is None else self._nat.counts()["held"]
+
+    @held.setter
+    def held(self, v: int) -> None:
+        self._held = v
+
+    @property
+    def skipped(self) -> int:
+        """Samples whose frame was lost (:meth:`skip`)."""
+        return self._skipped if self._nat is None else self._nat.counts()["skipped"]
+
+    @skipped.setter
+    def skipped(self, v: int) -> None:
+        self._skipped = v
 
     def channels_read(self) -> tuple:
         """Frame channels read by the fused sensors."""
@@ -286,6 +325,15 @@ class FusedRateEstimator(StreamingEstimator):
         if blk is not None:
             self._blocks.move_to_end(key)
             return blk
+        blk = self._make_block(key)
+        self.blocks_built += 1
+        self._blocks[key] = blk
+        if len(self._blocks) > self.max_blocks:
+            self._blocks.popitem(last=False)
+        return blk
+
+    def _make_block(self, key: tuple):
+        """The fusion block of ``key`` (``((sensor, coarse key), ...)``): the thread's shared one, or built."""
         skey = None
         if self._opts_key is not None and all(self._ekeys[name] is not None for name, _ in key):
             skey = (self.method, self.gate, self._opts_key, tuple((self._ekeys[name], k) for name, k in key))
@@ -298,21 +346,21 @@ class FusedRateEstimator(StreamingEstimator):
                 shared[skey] = blk
                 if len(shared) > SHARED_BLOCKS:
                     shared.popitem(last=False)
-        self.blocks_built += 1
-        self._blocks[key] = blk
-        if len(self._blocks) > self.max_blocks:
-            self._blocks.popitem(last=False)
         return blk
 
     # ------------------------------------------------------------------ one sample
     def update(self, frame: Mapping[str, float]) -> Estimate:
         """Fused estimate of the sample in ``frame`` (its ``t`` [s] and reading channels)."""
+        if self._nat is not None:
+            return self._nat.update(frame)
         return self._update_fast(frame) if self.fast else self._update_reference(frame)
 
     def update_rate(self, frame: Mapping[str, float]) -> float:
         """``update(frame).w`` without building the :class:`Estimate` (statuses, residuals, notes): the
         loop's call (it records only the rate).  The same rate, counts and history as :meth:`update`;
         :attr:`last` is not set."""
+        if self._nat is not None:
+            return self._nat.rate(frame)
         if not self.fast:
             return self._update_reference(frame).w
         return self._update_fast(frame, False)
@@ -324,10 +372,13 @@ class FusedRateEstimator(StreamingEstimator):
         except KeyError:
             raise ConfigError("fused rate estimator: the frame has no time channel 't'") from None
         if k and not abs((t - self._t) - self.T0) <= 1e-6 * self.T0:
-            raise ConfigError(f"fused rate estimator: sample {k} at t = {t!r} s is not one period T0 = {self.T0!r} s "
-                              f"after the previous one (t = {self._t!r} s); readings must be consecutive "
-                              f"(a new run: call reset())")
+            self._time_error(k, t, self._t)
         return t
+
+    def _time_error(self, k: int, t: float, t_prev: float):
+        raise ConfigError(f"fused rate estimator: sample {k} at t = {t!r} s is not one period T0 = {self.T0!r} s "
+                          f"after the previous one (t = {t_prev!r} s); readings must be consecutive "
+                          f"(a new run: call reset())")
 
     def _update_fast(self, frame: Mapping[str, float], full: bool = True):
         """The hot path: the reference path's steps (same order, same numbers) without its generic checks."""
@@ -518,6 +569,8 @@ class FusedRateEstimator(StreamingEstimator):
         """The frame of this sample was lost (``frame`` holds its ``t``; its readings are not used): each
         sensor's estimator advances past it (:meth:`~ratetable.estimators.base.SensorEstimator.skip`), the
         fused estimate is held."""
+        if self._nat is not None:
+            return self._nat.skip(frame)
         t = float(frame["t"])
         if self.k and not abs((t - self._t) - self.T0) <= 1e-6 * self.T0:
             raise ConfigError(f"fused rate estimator: lost sample {self.k} at t = {t!r} s is not one period "
@@ -536,13 +589,20 @@ class FusedRateEstimator(StreamingEstimator):
         ``flags`` (comma-joined names) since :meth:`reset` (``record=True``)."""
         if not self.record:
             raise ConfigError("FusedRateEstimator(record=False) keeps no history")
+        if self._nat is not None:
+            return self._nat.history()
         return {"w_est": np.array(self._hist["w_est"]), "sd_pred": np.array(self._hist["sd_pred"]),
                 "flags": np.array(self._hist["flags"], dtype=object)}
 
     def stats(self) -> dict:
         """Counts since :meth:`reset`: samples, held estimates, flags, per-sensor samples used, blocks built."""
-        return {"method": self.method, "samples": self.k, "skipped": self.skipped, "held": self.held, "flags": dict(self._flag_counts),
-                "used": dict(self._used_counts), "blocks_built": self.blocks_built, "laws": len(self._laws)}
+        if self._nat is not None:
+            c = self._nat.counts()
+            k, skipped, held, flags, used = c["k"], c["skipped"], c["held"], c["flags"], c["used"]
+        else:
+            k, skipped, held, flags, used = self.k, self.skipped, self.held, dict(self._flag_counts), dict(self._used_counts)
+        return {"method": self.method, "samples": k, "skipped": skipped, "held": held, "flags": flags,
+                "used": used, "blocks_built": self.blocks_built, "laws": len(self._laws)}
 
     def __repr__(self) -> str:
         return f"FusedRateEstimator({self.method}, sensors={list(self.sensors)}, T0={self.T0!r})"
