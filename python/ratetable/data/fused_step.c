@@ -50,7 +50,7 @@ typedef struct {
 typedef struct {
     int which, degraded, n, live;
     const void *tabs, *mag, *feat, *opts, *a, *b;
-    int64_t stamp, entry;
+    int64_t stamp, key[FZ_BKW];  /* (the key, not its entry: entries move when the table grows) */
 } fz_block;
 
 typedef struct {
@@ -356,7 +356,7 @@ int64_t rt_fz_put_block(rt_fz *c, int which, int degraded, int n, const void *ta
     b_->which = which; b_->degraded = degraded; b_->n = n; b_->live = 1;
     b_->tabs = tabs; b_->mag = mag; b_->feat = feat; b_->opts = opts; b_->a = a; b_->b = b;
     b_->stamp = ++c->clock;
-    b_->entry = j;
+    memcpy(b_->key, bk, sizeof bk);
     c->bkeys.vals[j] = s;
     *evicted = -1;
     if (live + 1 > max_blocks) {
@@ -364,7 +364,7 @@ int64_t rt_fz_put_block(rt_fz *c, int which, int degraded, int n, const void *ta
         for (int64_t q = 0; q < c->nblocks; q++)
             if (c->blocks[q].live && (v < 0 || c->blocks[q].stamp < c->blocks[v].stamp)) v = q;
         c->blocks[v].live = 0;
-        c->bkeys.vals[c->blocks[v].entry] = -1;
+        c->bkeys.vals[fz_find(&c->bkeys, c->blocks[v].key)] = -1;
         *evicted = v;
     }
     return s;

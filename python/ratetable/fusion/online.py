@@ -334,7 +334,7 @@ class FusedRateEstimator(StreamingEstimator):
 
     def _make_block(self, key: tuple):
         """The fusion block of ``key`` (``((sensor, coarse key), ...)``): the thread's shared one, or built."""
-        skey = None
+        skey = blk = None
         if self._opts_key is not None and all(self._ekeys[name] is not None for name, _ in key):
             skey = (self.method, self.gate, self._opts_key, tuple((self._ekeys[name], k) for name, k in key))
             blk = _shared().blocks.get(skey)
