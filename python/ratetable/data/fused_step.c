@@ -309,6 +309,8 @@ void rt_fz_history(rt_fz *c, double *w, double *sd, int8_t *fl, int64_t cap) {
     c->h_w = w; c->h_sd = sd; c->h_fl = fl; c->h_cap = cap;
 }
 
+void rt_fz_record(rt_fz *c, int record) { c->record = record; }
+
 /* the law's std at (sensor i, width, key); -1 on no memory */
 int rt_fz_put_law(rt_fz *c, int i, int64_t width, const int64_t *key, double sd) {
     int64_t lk[FZ_LKW] = {i, width, key[0], key[1], key[2]};

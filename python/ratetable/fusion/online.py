@@ -266,6 +266,17 @@ class FusedRateEstimator(StreamingEstimator):
         self._used_counts = dict.fromkeys(self.sensors, 0)
         self._hist: dict[str, list] = {"w_est": [], "sd_pred": [], "flags": []}
 
+    @property
+    def record(self) -> bool:
+        """Keep the per-sample history (:meth:`history`); may be changed between samples."""
+        return self._record
+
+    @record.setter
+    def record(self, v: bool) -> None:
+        self._record = bool(v)
+        if self._nat is not None:
+            self._nat.set_record(self._record)
+
     # the run's counts: in C on the native path
     @property
     def k(self) -> int:

@@ -84,6 +84,8 @@ def load_fused():
     lib.rt_fz_reset.restype = None
     lib.rt_fz_history.argtypes = [p, p, p, p, i64]
     lib.rt_fz_history.restype = None
+    lib.rt_fz_record.argtypes = [p, ctypes.c_int]
+    lib.rt_fz_record.restype = None
     lib.rt_fz_put_law.argtypes = [p, ctypes.c_int, i64, p, d]
     lib.rt_fz_put_law.restype = ctypes.c_int
     lib.rt_fz_put_block.argtypes = [p, ctypes.c_int, ctypes.c_int, ctypes.c_int, p, p, p, p, p, p, i64, p]
@@ -198,6 +200,9 @@ class NativeSteps:
     # ------------------------------------------------------------------ state
     def reset(self, w0: float) -> None:
         self.lib.rt_fz_reset(self.ctx, w0)
+
+    def set_record(self, on: bool) -> None:
+        self.lib.rt_fz_record(self.ctx, int(on))
 
     def _hist_alloc(self, cap: int, keep: int = 0) -> None:
         w, sd, fl = np.empty(cap), np.empty(cap), np.empty(cap, np.int8)
