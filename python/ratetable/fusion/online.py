@@ -44,13 +44,14 @@ Design decisions
   laws are shared, :func:`ratetable.fusion.tables.table_for`).  Bins do not
   depend on the visit order, so a replay of a run gives bit-identical
   estimates.
-* **Laws and blocks shared between runs.**  The laws (by the sensor
-  estimator's value: its type and compared dataclass fields, built-in
-  estimators only; a user's estimator keeps per-instance laws) are shared by
-  the process, the blocks (by method, gate, options and their laws' keys) by
-  the thread (``SHARED_LAWS``, ``SHARED_BLOCKS``): a campaign's runs in one
-  worker, or a benchmark's repeats, build each once.  Equal keys give equal
-  laws and blocks, so sharing changes no estimate.
+* **Laws and blocks shared between runs** (:mod:`ratetable.fusion.online_cache`): the laws by the
+  sensor estimator's value (built-in estimators only) in the process, the blocks in the thread; equal
+  keys give equal laws and blocks, so sharing changes no estimate.
+* **One C call per sample for the built-in sensors** (:mod:`ratetable.fusion.online_native`): the
+  four built-in estimators' steps, the bins, the block lookup, the gate and the solve, the counts and
+  the history in ``data/fused_step.c``, bit for bit the Python hot path's; a miss (a law or block not
+  built yet) or a sample the fast gate cannot take comes back to Python and the same objects.  A user's
+  estimator keeps the Python hot path (``native=False`` forces it).
 * **Memory lives in the sensors' estimators and here, never in the cache.**
   The encoder's previous angle, the tangential integral and the previous
   fused rate are per-run state (``reset``); the cached laws and fusion blocks
@@ -72,11 +73,8 @@ Design decisions
 
 from __future__ import annotations
 
-import dataclasses
 import math
-import threading
 from collections import OrderedDict
-from types import SimpleNamespace
 from typing import Mapping, Sequence
 
 import numpy as np
@@ -86,51 +84,16 @@ from ratetable.errors import ConfigError
 from ratetable.estimators import suite_estimators
 from ratetable.estimators.base import BINS_PER_OCTAVE, COARSE, Conditions, SensorEstimator
 from ratetable.estimators.stream import StreamingEstimator
-from ratetable.fusion import METHODS, make_fusion
+from ratetable.fusion import METHODS
 from ratetable.fusion.base import _FLAG_TUPLES
 from ratetable.fusion.model import Estimate, SensorModel
+from ratetable.fusion.online_cache import (SHARED_BLOCKS, SHARED_LAWS, _hashable, _value_key,  # noqa: F401
+                                           shared_block, shared_law, value_id)
 from ratetable.fusion.online_native import native_steps
 
 __all__ = ["FusedRateEstimator", "BINS_PER_OCTAVE", "COARSE"]
 
 _UNAVAILABLE = "no estimate at this sample (first sample, or its law does not hold at these conditions)"
-
-
-#: Laws and fusion blocks shared between the estimators of one thread (a campaign's runs in a worker, a
-#: benchmark's repeats): at most this many of each (laws: cleared when full; blocks: oldest dropped).
-SHARED_LAWS = 100_000
-SHARED_BLOCKS = 4096
-_SHARED = threading.local()
-#: Laws (immutable) and the small ints standing for estimator value keys are shared by the process.
-_LAWS: dict = {}
-_IDS: dict = {}
-_IDS_LOCK = threading.Lock()
-
-
-def _shared():
-    """The shared caches: ``laws`` and ``ids`` of the process, ``blocks`` of this thread (a block's
-    one-sample buffers are not for two threads at once)."""
-    sh = getattr(_SHARED, "caches", None)
-    if sh is None:
-        sh = _SHARED.caches = SimpleNamespace(laws=_LAWS, blocks=OrderedDict(), ids=_IDS)
-    return sh
-
-
-def _hashable(v):
-    try:
-        hash(v)
-    except TypeError:
-        return None
-    return v
-
-
-def _value_key(e):
-    """A hashable key of a built-in sensor estimator's value (type and compared dataclass fields: what its
-    laws depend on), or None (not a built-in dataclass, or an unhashable field): its laws are then not
-    shared between runs."""
-    if not (dataclasses.is_dataclass(e) and type(e).__module__.startswith("ratetable.estimators.")):
-        return None
-    return _hashable((type(e), tuple((f.name, getattr(e, f.name)) for f in dataclasses.fields(e) if f.compare)))
 
 
 class FusedRateEstimator(StreamingEstimator):
@@ -229,15 +192,7 @@ class FusedRateEstimator(StreamingEstimator):
         self._blocks: OrderedDict = OrderedDict()
         self.blocks_built = 0
         # value keys of the estimators and options, for the laws and blocks shared between runs (None: not shared)
-        ids = _shared().ids  # a value key -> a small int (cheap to hash in the caches' keys)
-        self._ekeys = {}
-        for e in self._ests:
-            vk = _value_key(e)
-            if vk is None:
-                self._ekeys[e.name] = None
-            else:
-                with _IDS_LOCK:
-                    self._ekeys[e.name] = ids.setdefault(vk, len(ids))
+        self._ekeys = {e.name: value_id(e) for e in self._ests}
         self._opts_key = _hashable(tuple(sorted(self.fusion_options.items())))
         self.fast = bool(fast)
         self._drop_notes: dict = {}
@@ -315,21 +270,7 @@ class FusedRateEstimator(StreamingEstimator):
         hit = self._laws.get((name, key, width))
         if hit is not None:
             return hit
-        ek = self._ekeys[name]
-        if ek is not None:
-            hit = _shared().laws.get((ek, key, width))
-            if hit is not None:
-                self._laws[(name, key, width)] = hit
-                return hit
-        e = self._by_name[name]
-        model = SensorModel(name, e.law_at(key, width), kind=e.kind)
-        hit = self._laws[(name, key, width)] = (model, math.sqrt(float(model.law.var())))
-        if ek is not None:
-            laws = _shared().laws
-            if len(laws) >= SHARED_LAWS:
-                laws.clear()
-            laws[(ek, key, width)] = hit
-        return hit
+        return shared_law(self, name, key, width)
 
     def _block(self, key: tuple):
         blk = self._blocks.get(key)
@@ -345,19 +286,7 @@ class FusedRateEstimator(StreamingEstimator):
 
     def _make_block(self, key: tuple):
         """The fusion block of ``key`` (``((sensor, coarse key), ...)``): the thread's shared one, or built."""
-        skey = blk = None
-        if self._opts_key is not None and all(self._ekeys[name] is not None for name, _ in key):
-            skey = (self.method, self.gate, self._opts_key, tuple((self._ekeys[name], k) for name, k in key))
-            blk = _shared().blocks.get(skey)
-        if blk is None:
-            models = [self._law(name, k, COARSE)[0] for name, k in key]
-            blk = make_fusion(self.method, models, gate=self.gate, **self.fusion_options)
-            if skey is not None:
-                shared = _shared().blocks
-                shared[skey] = blk
-                if len(shared) > SHARED_BLOCKS:
-                    shared.popitem(last=False)
-        return blk
+        return shared_block(self, key)
 
     # ------------------------------------------------------------------ one sample
     def update(self, frame: Mapping[str, float]) -> Estimate:
