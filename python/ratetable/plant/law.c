@@ -115,6 +115,16 @@ static double rt_n_enc(const rt_enc *E, double phi, int64_t row) {
   return E->q * rint((tr + e) / E->q) - tr;
 }
 
+/* The per-period path's noise inputs of one sample (FmuTable._read_native with SensorNoise): n_enc from the
+ * true angle c->x[E->ix] as rt_loop (E->e: the chunk's unquantised errors, row `row`), the other three from
+ * the chunk's rows (SensorNoise.rows: (m, 4) row-major, column 0 unused), written to out[0..3]. */
+void rt_noise_row(const rt_ctx *c, const rt_enc *E, const double *rows, int64_t row, double *out) {
+  out[0] = rt_n_enc(E, c->x[E->ix], row);
+  out[1] = rows[4 * row + 1];
+  out[2] = rows[4 * row + 2];
+  out[3] = rows[4 * row + 3];
+}
+
 static double rt_clip(rt_law *L, double v_star) {
   /* v = min(max(v*, -v_limit), v_limit), Python's min/max (a NaN passes through) */
   double v = v_star;

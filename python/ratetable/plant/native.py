@@ -124,6 +124,23 @@ class RtEncoder(ctypes.Structure):
                 ("e_stride", ctypes.c_int64)]
 
 
+def encoder_struct(model: dict, ix: int, col: int) -> "RtEncoder | str":
+    """The :class:`RtEncoder` of an encoder noise model (``SensorNoise.encoder_model()``: ``sectors``, ``A``,
+    ``B``, ``q``) with the true angle at state ``ix`` and ``n_enc`` at frame column ``col``; or why it does
+    not fit (more sectors or harmonics than law.c holds)."""
+    if len(model["sectors"]) > RT_MAXSEC or len(model["A"]) > RT_MAXHARM or len(model["B"]) != len(model["A"]):
+        return f"the encoder model has more than {RT_MAXSEC} sectors or {RT_MAXHARM} harmonics"
+    enc = RtEncoder()
+    enc.n_sec = len(model["sectors"])
+    for i, (lo, hi) in enumerate(model["sectors"]):
+        enc.lo[i], enc.hi[i] = float(lo), float(hi)
+    enc.n_harm = len(model["A"])
+    for i, (a, b) in enumerate(zip(model["A"], model["B"])):
+        enc.A[i], enc.B[i] = float(a), float(b)
+    enc.q, enc.ix, enc.col = float(model["q"]), ix, col
+    return enc
+
+
 @functools.lru_cache(maxsize=1)
 def load_library() -> ctypes.CDLL:
     """The compiled helper (built on first use), with argument types declared."""
@@ -144,6 +161,8 @@ def load_library() -> ctypes.CDLL:
     lib.rt_loop.argtypes = [ctx_p, ctypes.POINTER(RtLaw), ptr, ptr, ptr, i64, i64, i64, i64, i64, ctypes.c_double,
                             i64, ptr, i64, ptr, ptr, ctypes.POINTER(i64)]
     lib.rt_loop.restype = ctypes.c_int
+    lib.rt_noise_row.argtypes = [ctx_p, ptr, ptr, i64, ptr]
+    lib.rt_noise_row.restype = None
     return lib
 
 

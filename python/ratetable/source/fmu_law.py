@@ -27,8 +27,8 @@ import ctypes
 import numpy as np
 
 from ratetable.errors import ConfigError
-from ratetable.plant.native import (FF_MODES, LAW_KINDS, RT_FF_FAILED, RT_MAXFFW, RT_MAXHARM, RT_MAXSEC,
-                                    RT_STEP_EVENT, RtEncoder, RtLaw, load_function)
+from ratetable.plant.native import (FF_MODES, LAW_KINDS, RT_FF_FAILED, RT_MAXFFW, RT_STEP_EVENT, RtLaw,
+                                    encoder_struct, load_function)
 
 __all__ = ["NativeLaw", "native_law"]
 
@@ -44,17 +44,9 @@ def native_law(table, spec) -> "NativeLaw | str":
             return f"the sensor noise ({type(noise).__name__}) is drawn per period in Python"
         if type(table._iphi) is not int:
             return "the true angle is no single state of the FMU (the encoder noise needs it)"
-        model = noise.encoder_model()
-        if len(model["sectors"]) > RT_MAXSEC or len(model["A"]) > RT_MAXHARM or len(model["B"]) != len(model["A"]):
-            return f"the encoder model has more than {RT_MAXSEC} sectors or {RT_MAXHARM} harmonics"
-        enc = RtEncoder()
-        enc.n_sec = len(model["sectors"])
-        for i, (lo, hi) in enumerate(model["sectors"]):
-            enc.lo[i], enc.hi[i] = float(lo), float(hi)
-        enc.n_harm = len(model["A"])
-        for i, (a, b) in enumerate(zip(model["A"], model["B"])):
-            enc.A[i], enc.B[i] = float(a), float(b)
-        enc.q, enc.ix, enc.col = float(model["q"]), table._iphi, table._col_noise
+        enc = encoder_struct(noise.encoder_model(), table._iphi, table._col_noise)
+        if isinstance(enc, str):
+            return enc
     if table.extra is not None:
         return "sensors computed by the Python sensor model are in the frame"
     names = table.names()

@@ -35,7 +35,7 @@ from typing import Callable, Mapping, Protocol, Sequence, runtime_checkable
 import numpy as np
 
 from ratetable.errors import ConfigError, FmuError
-from ratetable.plant.native import RT_STEP_EVENT
+from ratetable.plant.native import RT_STEP_EVENT, encoder_struct
 from ratetable.plant.plant import Plant
 from ratetable.plant.solvers import RK4Solver
 from ratetable.sensors.run import NOISE_INPUTS
@@ -342,6 +342,16 @@ class FmuTable(TableSource):
         self._rt_sample, self._rt_advance = solver.lib.rt_sample, solver.lib.rt_advance
         self._off_noise = 8 * self._col_noise
         self._read, self._write = self._read_native, self._write_native
+        # per-step sensor noise (SensorNoise): its rows per chunk, n_enc from the angle state in C (rt_noise_row,
+        # law.c's computation for the compiled loop: the values of noise.sample, without Python per period)
+        self._nz = None
+        if self._per_step and type(self._iphi) is int and callable(getattr(self.noise, "rows", None)) \
+                and not getattr(self.noise, "exact", False):
+            enc = encoder_struct(self.noise.encoder_model(), self._iphi, 0)
+            if not isinstance(enc, str):
+                self._nz = [0, 0, enc, None, None]  # chunk [c0, c1), encoder, its rows and errors (kept alive)
+                self._nz_ref = ctypes.byref(enc)
+                self._rt_noise_row = solver.lib.rt_noise_row
 
     def _bind(self, block: FrameBlock) -> None:
         if block.names[1:] != self.names():
@@ -400,11 +410,28 @@ class FmuTable(TableSource):
             self._bind(block)
         row = self._base + i * self._stride
         if self._per_step:
-            j = self._col_noise
-            block.data[i, j:j + 4] = self._noise_sample(k, self._x[self._iphi] if self._iphi is not None
-                                                        else self._phi_now())
+            nz = self._nz
+            if nz is not None:
+                if not nz[0] <= k < nz[1]:
+                    self._noise_chunk(k)
+                self._rt_noise_row(self._cref, self._nz_ref, nz[3], k - nz[0], row + self._off_noise)
+            else:
+                j = self._col_noise
+                block.data[i, j:j + 4] = self._noise_sample(k, self._x[self._iphi] if self._iphi is not None
+                                                            else self._phi_now())
         if self._rt_sample(self._cref, row + self._off_noise, row + 8):
             raise self._ctx.error(f" (sample {k})")
+
+    def _noise_chunk(self, k: int) -> None:
+        """The per-step noise's rows of samples ``k ..`` (a chunk of ``noise.CHUNK``) for ``rt_noise_row``."""
+        from ratetable.source.noise import CHUNK
+
+        m = max(1, min(CHUNK, self._n - k))
+        rows, e = self.noise.rows(k, m)
+        rows, e = np.ascontiguousarray(rows, dtype=float), np.ascontiguousarray(e, dtype=float)
+        enc = self._nz[2]
+        enc.e, enc.e_stride = e.ctypes.data, m
+        self._nz[:] = [k, k + m, enc, rows.ctypes.data, (rows, e)]
 
     def _phi_now(self) -> float:
         """True angle [rad] at the current sample (the output ``phi``; its state when one was found)."""
