@@ -24,7 +24,11 @@ Variants:
   with it (real, :class:`ratetable.source.noise.SensorNoise`, seed 1): the
   estimator's cost, and in the last column its effect on the trajectory
   (the encoder's difference lags by half a period, so ``w_est`` is not
-  exactly ``w``); ``(real, ref path)`` is ``fast=False``, the reference path;
+  exactly ``w``); the estimator's hot path is one C call per sample for the built-in sensors
+  (:mod:`ratetable.fusion.online_native`); ``(real, Python hot path)`` is ``native=False`` (the per-sample
+  path in Python, the C gate and solve only), ``(real, ref path)`` is ``fast=False``, the reference path;
+  with real sensors the per-period source computes the encoder's angle-dependent noise in C too
+  (``rt_noise_row``, law.c);
 * ``fmpy simulate_fmu`` — ``fmpy.simulate_fmu`` (Model Exchange, its CVode,
   ``output_interval = 1 ms``) with a ``step_finished`` callback that reads
   ``w``, runs the same PI and sets ``v_cmd``.  FMPy's loop does not
@@ -80,7 +84,7 @@ def reference_w():
     return SegmentSchedule([Segment("ramp", 1.0, 1.0 * DEG), Segment("hold", DURATION, 1.0 * DEG)])
 
 
-def run_ours(fmu, solver, backend="c", fused=None, real=False, fast=True, compiled=False):
+def run_ours(fmu, solver, backend="c", fused=None, real=False, fast=True, compiled=False, native=True):
     from ratetable.sensors import SensorSuite
     from ratetable.source.noise import SensorNoise
 
@@ -89,7 +93,7 @@ def run_ours(fmu, solver, backend="c", fused=None, real=False, fast=True, compil
     if fused is not None:
         from ratetable.fusion.online import FusedRateEstimator
 
-        est = FusedRateEstimator(suite, method=fused, fast=fast)
+        est = FusedRateEstimator(suite, method=fused, fast=fast, native=native)
     noise = SensorNoise(suite, seed=1) if real else None
     with FmuTable(Plant(fmu, solver=solver, backend=backend), noise=noise) as table:
         ctrl = PIRateController(reference_w(), DT, kp=KP, ki=KI, v_limit=VLIM, t_track=TTRACK,
@@ -240,6 +244,8 @@ def main(argv=None) -> int:
         wall, x, _ = run_ours(fmu, solver, backend)
         rows.append((label, wall, x))
     rows += [(label, *v) for label, v in fused_best.items()]
+    wall, x, _ = run_ours(fmu, "rk4", "c", fused="ml", real=True, native=False)
+    rows.append(("rk4-c + fused ml (real, Python hot path)", wall, x))
     wall, x, _ = run_ours(fmu, "rk4", "c", fused="ml", real=True, fast=False)
     rows.append(("rk4-c + fused ml (real, ref path)", wall, x))
     if fmpy_label in best:
@@ -261,13 +267,13 @@ def main(argv=None) -> int:
     print(f"plant only (C RK4, one call per period, no loop): {N / plant_only:,.0f} steps/s = "
           f"{DURATION / plant_only:.1f}x real time (best of {args.repeat}); in one C call for the horizon: "
           f"{N / plant_one:,.0f} steps/s = {DURATION / plant_one:.1f}x real time\n")
-    print(f"{'variant':<36} {'steps/s':>9} {'x rt':>7} {'/plant':>7} {'/plain':>7} {'/same':>7} {'/fmpy':>7}   "
+    print(f"{'variant':<40} {'steps/s':>9} {'x rt':>7} {'/plant':>7} {'/plain':>7} {'/same':>7} {'/fmpy':>7}   "
           f"final-state error vs reference")
     for label, wall, x in rows:
         rel = np.abs(x - xr) / np.maximum(np.abs(xr), 1e-300)
         ratio = f"{base[1] / wall:6.2f}x" if base is not None else "      -"
         same = plain_real if "real" in label else plain
-        print(f"{label:<36} {N / wall:9,.0f} {DURATION / wall:6.1f}x {plant_only / wall:6.2f}x "
+        print(f"{label:<40} {N / wall:9,.0f} {DURATION / wall:6.1f}x {plant_only / wall:6.2f}x "
               f"{plain / wall:6.2f}x {same / wall:6.2f}x {ratio:>7}   "
               f"phi {rel[0]:.1e}, w {rel[1]:.1e} (= {rads_to_dph(abs(x[1] - xr[1])):.2e} deg/h), "
               f"i {rel[2]:.1e} rel")
@@ -282,7 +288,7 @@ def main(argv=None) -> int:
                target=">= 0.9", met=plant_only / wall >= 0.9,
                note=f"{plant_one / wall:.2f}x the plant in one C call; {per_period / wall:.2f}x the per-period loop")
     for label, wall, _ in rows:
-        if "fused" in label and "ref path" not in label:
+        if "fused" in label and "path" not in label:
             same = plain_real if "real" in label else plain
             figure(f"closed loop: {label} / plain loop, same sensors", round(same / wall, 3), "x", target=">= 0.5",
                    met=same / wall >= 0.5)
