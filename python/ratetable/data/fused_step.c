@@ -12,7 +12,7 @@
  *
  * rt_fz_step computes every sensor's estimate and bin keys with the arithmetic of the Python steppers
  * (estimators/{gyro,encoder,accelerometer}.py: the same IEEE operations in the same order), the drop
- * rule, the block key, the fast gate and the solve of rt_one_gated.  It changes nothing until the sample
+ * rule, the block key, the fast gate and the solve of rt_one_gated (ML, PM) or LSQ's weighted mean (fz_lsq).  It changes nothing until the sample
  * is done: a miss, a non-finite reading, a block without a compiled kernel, or readings the fast gate
  * cannot take return to Python with the sample pending (rt_fz_commit then ends it with Python's result).
  */
@@ -48,8 +48,9 @@ typedef struct {
 } fz_table;
 
 typedef struct {
-    int which, degraded, n, live;
+    int which, degraded, n, live;  /* which: 0 ML, 1 PM, 2 LSQ, -1 no compiled solve (Python) */
     const void *tabs, *mag, *feat, *opts, *a, *b;
+    const double *mu, *var;        /* LSQ: the laws' means and variances */
     int64_t stamp, key[FZ_BKW];  /* (the key, not its entry: entries move when the table grows) */
 } fz_block;
 
@@ -337,8 +338,8 @@ static void fz_block_key(const rt_fz *c, int64_t *bk) {
 /* register the pending sample's block; returns its slot, and in *evicted the slot dropped to keep at most
  * max_blocks (the least recently used, as the Python path's OrderedDict), or -1; -2 on no memory */
 int64_t rt_fz_put_block(rt_fz *c, int which, int degraded, int n, const void *tabs, const void *mag,
-                        const void *feat, const void *opts, const void *a, const void *b, int64_t max_blocks,
-                        int64_t *evicted) {
+                        const void *feat, const void *opts, const void *a, const void *b, const double *mu,
+                        const double *var, int64_t max_blocks, int64_t *evicted) {
     int64_t bk[FZ_BKW];
     fz_block_key(c, bk);
     int64_t j = fz_insert(&c->bkeys, bk);
@@ -357,6 +358,7 @@ int64_t rt_fz_put_block(rt_fz *c, int which, int degraded, int n, const void *ta
     fz_block *b_ = &c->blocks[s];
     b_->which = which; b_->degraded = degraded; b_->n = n; b_->live = 1;
     b_->tabs = tabs; b_->mag = mag; b_->feat = feat; b_->opts = opts; b_->a = a; b_->b = b;
+    b_->mu = mu; b_->var = var;
     b_->stamp = ++c->clock;
     memcpy(b_->key, bk, sizeof bk);
     c->bkeys.vals[j] = s;
@@ -370,6 +372,24 @@ int64_t rt_fz_put_block(rt_fz *c, int which, int degraded, int n, const void *ta
         *evicted = v;
     }
     return s;
+}
+
+/* lsq.LeastSquaresFusion._solve_one, every reading used (the same operations in the same order):
+ * z_i = sgn_i (y_i - mu_i s_i), iv_i = 1 / (v_i s_i s_i), w = sum iv z / sum iv, sd = (sum iv)^(-1/2) */
+static void fz_lsq(int n, const int8_t *mag, const double *mu, const double *var, const double *y,
+                   const double *s, double *r) {
+    double num_r = 0.0, num = 0.0, den = 0.0;
+    for (int i = 0; i < n; i++)
+        if (!mag[i]) num_r += (y[i] - mu[i] * s[i]) / (var[i] * s[i] * s[i]);
+    double sgn = num_r < 0 ? -1.0 : 1.0;
+    for (int i = 0; i < n; i++) {
+        double iv = 1.0 / (var[i] * s[i] * s[i]);
+        double z = y[i] - mu[i] * s[i];
+        num += iv * (mag[i] ? sgn * z : z);
+        den += iv;
+    }
+    double w = num / den, sd = 1.0 / sqrt(den);
+    r[0] = w; r[1] = w - 1.959963984540054 * sd; r[2] = w + 1.959963984540054 * sd; r[3] = NAN;
 }
 
 /* end the pending sample with the block's result: w (NaN: hold), its flag bits, used[j] of kept sensor j */
@@ -475,9 +495,13 @@ int rt_fz_step(rt_fz *c, const double *v, double *out, int64_t *info) {
     rt_gate_fast(1, nk, ys, sc, valid, (const double *)b->a, (const double *)b->b, (const int8_t *)b->mag, &ok,
                  &lo, &hi);
     if (!ok) return FZ_SLOW;
-    int bad = b->which ? pm_one(nk, (const rt_tab *)b->tabs, (const int8_t *)b->mag, (const double *)b->feat,
+    int bad = 0;
+    if (b->which == 2)
+        fz_lsq(nk, (const int8_t *)b->mag, b->mu, b->var, ys, sc, r);
+    else
+        bad = b->which ? pm_one(nk, (const rt_tab *)b->tabs, (const int8_t *)b->mag, (const double *)b->feat,
                                 (const rt_pm_opts *)b->opts, ys, sc, valid, lo, hi, r)
-                       : solve_one(nk, (const rt_tab *)b->tabs, (const int8_t *)b->mag, (const double *)b->feat,
+                           : solve_one(nk, (const rt_tab *)b->tabs, (const int8_t *)b->mag, (const double *)b->feat,
                                    (const rt_opts *)b->opts, ys, sc, valid, lo, hi, r);
     if (bad) r[0] = r[1] = r[2] = r[3] = NAN;
     /* gate_solve_valid's flags when every reading is used: ambiguous when all sensors see only |w| */

@@ -25,7 +25,7 @@ What C does not hold, Python still does, on the same objects as before:
   cache of :class:`FusedRateEstimator` (so the laws and blocks are shared with
   every other run, as before), registers them and repeats the step;
 * the **slow** cases: a non-finite reading, a degraded sensor, a block without
-  a compiled kernel (LSQ, ``backend="numpy"``) or readings the fast gate
+  a compiled solve (a method's ``backend="numpy"``) or readings the fast gate
   cannot take: Python runs the block's ``gate_solve_valid`` / checked
   ``update`` on the step's readings and scales and ``rt_fz_commit`` ends the
   sample with its result.
@@ -52,6 +52,7 @@ from ratetable.estimators.encoder import EncoderRate
 from ratetable.estimators.gyro import GyroRate
 from ratetable.fusion._native import _CFLAGS
 from ratetable.fusion.base import _FLAG_TUPLES
+from ratetable.fusion.lsq import LeastSquaresFusion
 from ratetable.fusion.model import FLAG_NAMES, Estimate
 
 __all__ = ["NativeSteps", "native_steps", "load_fused", "FZ_MAXS"]
@@ -88,7 +89,7 @@ def load_fused():
     lib.rt_fz_record.restype = None
     lib.rt_fz_put_law.argtypes = [p, ctypes.c_int, i64, p, d]
     lib.rt_fz_put_law.restype = ctypes.c_int
-    lib.rt_fz_put_block.argtypes = [p, ctypes.c_int, ctypes.c_int, ctypes.c_int, p, p, p, p, p, p, i64, p]
+    lib.rt_fz_put_block.argtypes = [p, ctypes.c_int, ctypes.c_int, ctypes.c_int, p, p, p, p, p, p, p, p, i64, p]
     lib.rt_fz_put_block.restype = i64
     lib.rt_fz_commit.argtypes = [p, d, ctypes.c_int, p]
     lib.rt_fz_commit.restype = d
@@ -306,19 +307,26 @@ class NativeSteps:
         blk = est._make_block(key)
         est.blocks_built += 1
         kern = getattr(blk, "_kernel", None) if blk._one_gated is not None else None
+        keep = None
         if kern is not None:
             g = kern._gated  # (fn, which, n, tabs, mag, feat, opts, a, b, y, s, out)
-            which, ptrs = g[1], g[3:9]
+            which, ptrs, lsq = g[1], g[3:9], (None, None)
+        elif type(blk) is LeastSquaresFusion:  # its _solve_one in C (fz_lsq), the gate's bounds
+            keep = [np.ascontiguousarray(v, dtype=t) for v, t in ((blk._mag, np.int8), (blk._a, float),
+                                                                  (blk._b, float), (blk._mu, float),
+                                                                  (blk._var, float))]
+            mag, a, b, mu, var = (v.ctypes.data for v in keep)
+            which, ptrs, lsq = 2, (None, mag, None, None, a, b), (mu, var)
         else:
-            which, ptrs = -1, (None,) * 6
+            which, ptrs, lsq = -1, (None,) * 6, (None, None)
         ev = ctypes.c_int64(-1)
-        slot = self.lib.rt_fz_put_block(self.ctx, which, int(blk._any_degraded), blk.n, *ptrs, est.max_blocks,
+        slot = self.lib.rt_fz_put_block(self.ctx, which, int(blk._any_degraded), blk.n, *ptrs, *lsq, est.max_blocks,
                                         ctypes.byref(ev))
         if slot < 0:
             raise FusionError("fused step: out of memory registering a block")
         if ev.value >= 0:
             del self._blocks[ev.value]
-        self._blocks[slot] = (key, blk)
+        self._blocks[slot] = (key, blk, keep)
 
     def _slow(self) -> tuple:
         """The sample the C step hands back: the block's Python path on its readings, then the commit."""
