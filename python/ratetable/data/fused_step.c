@@ -12,9 +12,10 @@
  *
  * rt_fz_step computes every sensor's estimate and bin keys with the arithmetic of the Python steppers
  * (estimators/{gyro,encoder,accelerometer}.py: the same IEEE operations in the same order), the drop
- * rule, the block key, the fast gate and the solve of rt_one_gated (ML, PM) or LSQ's weighted mean (fz_lsq).  It changes nothing until the sample
- * is done: a miss, a non-finite reading, a block without a compiled kernel, or readings the fast gate
- * cannot take return to Python with the sample pending (rt_fz_commit then ends it with Python's result).
+ * rule, the block key, the fast gate and the solve of rt_one_gated (ML, PM) or LSQ's weighted mean
+ * (fz_lsq).  It changes nothing until the sample is done: a miss, a non-finite reading, a block without a
+ * compiled solve, or readings the fast gate cannot take return to Python with the sample pending
+ * (rt_fz_commit then ends it with Python's result).
  */
 
 #include <stdlib.h>
