@@ -189,7 +189,8 @@ def run_fmpy(fmu, rtol):
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--profile", action="store_true", help="cProfile the rk4-c runner and print the top entries")
+    ap.add_argument("--profile", action="store_true",
+                    help="cProfile the rk4-c runner and the fused ML loop (real sensors); print the top entries")
     ap.add_argument("--fmpy-rtol", type=float, default=1e-8, help="simulate_fmu relative_tolerance")
     ap.add_argument("--repeat", type=int, default=3, help="best of N for the runner (rk4-c) and fmpy")
     args = ap.parse_args(argv)
@@ -301,11 +302,13 @@ def main(argv=None) -> int:
           f"/same.")
 
     if args.profile:
-        pr = cProfile.Profile()
-        pr.enable()
-        run_ours(fmu, "rk4", "c")
-        pr.disable()
-        pstats.Stats(pr).sort_stats("tottime").print_stats(12)
+        for label, kw in (("runner rk4-c", {}), ("rk4-c + fused ml (real)", {"fused": "ml", "real": True})):
+            print(f"\ncProfile of {label}:")
+            pr = cProfile.Profile()
+            pr.enable()
+            run_ours(fmu, "rk4", "c", **kw)
+            pr.disable()
+            pstats.Stats(pr).sort_stats("tottime").print_stats(12)
     return 0
 
 
