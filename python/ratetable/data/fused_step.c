@@ -421,10 +421,11 @@ double rt_fz_commit(rt_fz *c, double w, int bflags, const int8_t *used) {
     return w;
 }
 
-/* One sample.  v: t and the readings (v[0] = t).  out: w, and for update()'s Estimate the block's raw
- * w, lo, hi, loglik, flags, whether all readings are finite, the drop limit; info (int64): nobs, nkept, block slot, then obs sensor indices, kept obs
- * indices, fine keys (3 per obs); y, sd, scales per obs follow in out[8..].  Returns FZ_DONE or why Python
- * must act (the sample stays pending, nothing changed). */
+/* One sample.  v: t and the readings (v[0] = t).  out: w; for update()'s Estimate the block's raw w, lo,
+ * hi, loglik, flags, whether all readings are finite, the drop limit; from out[8] the kept readings and
+ * scales (FZ_MAXS each), then every observed sensor's fine std.  info (int64): nobs, nkept, block slot,
+ * the observed sensors' indices, the kept ones' observation indices, the fine keys (3 per observation).
+ * Returns FZ_DONE or why Python must act (the sample stays pending, nothing changed). */
 int rt_fz_step(rt_fz *c, const double *v, double *out, int64_t *info) {
     if (c->record && c->h_len >= c->h_cap) return FZ_FULL;
     double t = v[0];

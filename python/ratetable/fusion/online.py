@@ -54,7 +54,7 @@ Design decisions
   estimator keeps the Python hot path (``native=False`` forces it).
 * **Memory lives in the sensors' estimators and here, never in the cache.**
   The encoder's previous angle, the tangential integral and the previous
-  fused rate are per-run state (``reset``); the cached laws and fusion blocks
+  fused rate are per-run state (``reset``; in C on the native path); the cached laws and fusion blocks
   are functions of their bin only (the per-sample blocks are stateless), so
   an estimator with memory built on this protocol is not cached per bin.
 * **Negligible sensors are left out.**  A sensor whose law's standard
@@ -540,7 +540,8 @@ class FusedRateEstimator(StreamingEstimator):
             c = self._nat.counts()
             k, skipped, held, flags, used = c["k"], c["skipped"], c["held"], c["flags"], c["used"]
         else:
-            k, skipped, held, flags, used = self.k, self.skipped, self.held, dict(self._flag_counts), dict(self._used_counts)
+            k, skipped, held = self.k, self.skipped, self.held
+            flags, used = dict(self._flag_counts), dict(self._used_counts)
         return {"method": self.method, "samples": k, "skipped": skipped, "held": held, "flags": flags,
                 "used": used, "blocks_built": self.blocks_built, "laws": len(self._laws)}
 
