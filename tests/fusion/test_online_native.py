@@ -175,3 +175,9 @@ def test_errors_are_the_python_paths():
     assert est.stats()["samples"] == 1  # nothing advanced
     with pytest.raises(ConfigError, match="lost sample 1 at t = 0.7 s"):
         est.skip({"t": 0.7})
+
+
+def test_numpy_backend_asks_for_no_compiled_code():
+    est = FusedRateEstimator(suite(), method="ml", fusion_options={"backend": "numpy"})
+    assert est._nat is None  # the Python hot path, the block's numpy solve
+    assert FusedRateEstimator(suite(), method="ml", fusion_options={"backend": "c"})._nat is not None

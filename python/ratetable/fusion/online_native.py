@@ -74,7 +74,9 @@ def load_fused():
     data = resources.files("ratetable").joinpath("data")
     src = data.joinpath("fusion_kernel.c").read_bytes() + b"\n" + data.joinpath("fused_step.c").read_bytes()
     so = build_shared_library(src, "fused_step.c", "librt_fused.so", _CFLAGS + ("-ffp-contract=off",), ("-lm",),
-                              what="the fused per-sample step", error=FusionError)
+                              what="the fused per-sample step", error=FusionError,
+                              hint="; or FusedRateEstimator(native=False) (with fusion_options backend='numpy': "
+                                   "no compiled code at all)")
     lib = ctypes.PyDLL(str(so))
     p, i64, d = ctypes.c_void_p, ctypes.c_int64, ctypes.c_double
     lib.rt_fz_new.argtypes = [ctypes.c_int, p, p, p, p, p, p, p, d, d, ctypes.c_int, ctypes.c_int]
@@ -104,7 +106,10 @@ def load_fused():
 
 def native_steps(est) -> "NativeSteps | None":
     """The C path of ``est`` (a :class:`FusedRateEstimator`), or None when one of its sensor estimators is not a
-    built-in class (exactly: a subclass may change the arithmetic) or the C capacities are exceeded."""
+    built-in class (exactly: a subclass may change the arithmetic), the C capacities are exceeded, or the
+    fusion block was asked for no compiled code (``fusion_options`` ``backend="numpy"``)."""
+    if est.fusion_options.get("backend", "c") != "c":
+        return None
     ests = est._ests
     if len(ests) > FZ_MAXS or any(type(e) not in _KINDS for e in ests):
         return None
