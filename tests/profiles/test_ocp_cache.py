@@ -106,3 +106,33 @@ def test_a_short_process_still_publishes_its_library(cache, monkeypatch, tmp_pat
     later = ocp_cache.CachedSolver(_nlp(b=11.0), OPTS)
     assert later.source == "cache" and str(later.path) == path
     np.testing.assert_allclose(_solve(later.current())[0], _solve(later.vm)[0], rtol=1e-12, atol=1e-14)
+
+
+# --- compiled helper functions (CachedFunction, fast) -------------------------------------------------------
+def _sx_function(c: float = 2.0) -> ca.Function:
+    x = ca.SX.sym("x", 2)
+    p = ca.SX.sym("p", 3)
+    y = ca.vertcat(p[0] * ca.sin(x[0]) ** 2 + ca.tanh(x[1] / p[1]), ca.exp(-(x[0] / p[2]) ** 2) * c + x[1] ** 3)
+    return ca.Function("helper", [x, p], [y, ca.jacobian(y, x)], ["x", "p"], ["y", "J"])
+
+
+def test_compiled_function_equals_the_vm_bit_for_bit_and_is_reused(cache):
+    fn = _sx_function()
+    first = ocp_cache.CachedFunction(fn)
+    assert first.source == "compiled" and first.path.exists() and not first.lock.exists()
+    rng = np.random.default_rng(4)
+    x, p = rng.normal(0, 3, (2, 500)), np.array([1.5, 0.3, 2.0])
+    vm = fn.map(500)(x, np.repeat(p[:, None], 500, 1))
+    cc = first.current().map(500)(x, np.repeat(p[:, None], 500, 1))
+    for a, b in zip(vm, cc):
+        assert np.array_equal(np.asarray(a), np.asarray(b))
+    assert ocp_cache.CachedFunction(_sx_function()).source == "cache"
+    assert ocp_cache.CachedFunction(_sx_function(c=3.0)).path != first.path  # a constant changed: another key
+    with pytest.raises(TypeError, match="SX functions only"):
+        ocp_cache.CachedFunction(fn.expand().wrap())
+
+
+def test_fast_is_the_function_itself_when_off(cache, monkeypatch):
+    monkeypatch.setenv(ocp_cache.ENV_MODE, "off")
+    fn = _sx_function(c=5.0)
+    assert ocp_cache.fast(fn) is fn and not cache.exists()

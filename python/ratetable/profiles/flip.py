@@ -149,7 +149,7 @@ def _scales(limits: Limits, a, j):
 def region(plant: SymbolicPlant, smooth: SymbolicPlant, limits: Limits, x, v) -> np.ndarray:
     """Intervals (bool, (N,)) where the two models differ at either end or a neighbour's (states ``x`` (3, N+1))."""
     n = x.shape[1]
-    P, S = np.repeat(plant.p[:, None], n, 1), np.repeat(smooth.p[:, None], n, 1)
+    P, S = plant.p, smooth.p  # shared by every column
     a_r = np.asarray(mapped(plant.accel, n)(x, P)).ravel()
     a_s = np.asarray(mapped(smooth.accel, n)(x, S)).ravel()
     j_r = np.asarray(mapped(plant.jerk, n)(x, v[None, :], P)).ravel()
@@ -245,7 +245,7 @@ def compensate(plant: SymbolicPlant, smoothing: Smoothing, limits: Limits, t, x,
     smooth = smoothing.plant
     t, v = np.asarray(t, float), np.asarray(v, float)
     x = np.asarray(x, float)
-    P = np.repeat(smooth.p[:, None], t.size, 1)
+    P = smooth.p  # shared by every column
     a_nodes = np.asarray(mapped(smooth.accel, t.size)(x, P)).ravel()
     mask = region(plant, smooth, limits, x, v)
     peaks = {"current": 0.0, "voltage": 0.0}

@@ -45,7 +45,7 @@ import numpy as np
 from ratetable.errors import ConfigError
 from ratetable.profiles.errors import InfeasibleProfileError, ProfileSolverError
 from ratetable.profiles.inverse import inverse_dynamics
-from ratetable.profiles.kinematics import Trajectory, quintic_from, quintic_to, scurve, smoothstep
+from ratetable.profiles.kinematics import Trajectory, quintic_from, quintic_to, scurve, scurve_time, smoothstep
 from ratetable.profiles.limits import (LIMIT_NAMES, Limits, check_rate_holdable, current_limited_acceleration,
                                        time_lower_bound)
 from ratetable.profiles.ocp import OcpResult, get_problem, substeps_for
@@ -77,6 +77,17 @@ MAX_SUBSTEPS = 8
 #: IPOPT iterations and always ended above the S-curve's time, so it was re-solved cold (24-27
 #: iterations): 41-49 iterations instead of 24-27.  So only a repeat of a request starts warm.
 MIN_TIME_WARM_RADIUS = 1e-3
+#: The minimum-time cold start is the feasible S-curve with its acceleration and jerk scaled by this factor
+#: (a little longer): strictly inside the limits the optimum presses on, where an interior-point method starts
+#: well.  Measured (issue 20, six requests 60-300 deg/s, N 150-400): 17-24 IPOPT iterations, mean 19.5,
+#: against 18-26, mean 22.8, from the S-curve itself; the optimum the same to 1.5e-8 relative in T.
+GUESS_INSIDE = 0.995
+#: A warm-started minimum-time solution slower than the feasible S-curve by more than this fraction is a
+#: poor local minimum and is solved again cold.  Not zero: where the acceleration and jerk limits bind the
+#: S-curve is the optimum of the continuous problem, and the OCP's (limits also between the nodes and on the
+#: CSV's finite differences) is slower by 4e-5 to 1.3e-4 (measured, six requests), so a 1e-6 test re-solved
+#: every warm start.
+MIN_TIME_SLOWER = 1e-3
 #: The OCP uses the smoothed model (:mod:`ratetable.profiles.flip`) when the motion's rate comes within
 #: this many ``w_min`` of zero (beyond it the two models' frictions agree to ~1e-17).
 NEAR_ZERO = 20.0
@@ -354,9 +365,12 @@ def min_time(plant: SymbolicPlant, w0: float, w1: float, limits: Limits | None =
     N, n_sub = _grid(op, T_bb, N, _stiffness(op, _guess(op, bb, limits), limits, "current" in binding))
     prob = get_problem(op, "min_time", N, n_sub, limits)
     x0, _v0 = _start_state(op, phi0, w0)
-    guess_tr = scurve(w0, w1, float(np.max(np.abs(bb.a))), limits.j_max if math.isfinite(limits.j_max)
-                      else float(np.max(np.abs(bb.j))), t=np.linspace(0, T_bb, N + 1), phi0=phi0)
-    guess = {**_guess(op, guess_tr, limits), "T": T_bb}
+    # the cold start: the S-curve a little inside the acceleration and jerk it reached (see GUESS_INSIDE)
+    A_g = GUESS_INSIDE * float(np.max(np.abs(bb.a)))
+    J_g = GUESS_INSIDE * (limits.j_max if math.isfinite(limits.j_max) else float(np.max(np.abs(bb.j))))
+    T_g = scurve_time(w1 - w0, A_g, J_g)
+    guess_tr = scurve(w0, w1, A_g, J_g, t=np.linspace(0, T_g, N + 1), phi0=phi0)
+    guess = {**_guess(op, guess_tr, limits), "T": T_g}
     sc = _scales(bb, limits, T_bb, w0, w1)
     key = ("up" if w1 > w0 else "down", (w0, w1), (abs(w1 - w0),) * 2)
 
@@ -364,7 +378,7 @@ def min_time(plant: SymbolicPlant, w0: float, w1: float, limits: Limits | None =
         res = prob.solve(op, lim, x0, 0.0, (w1, 0.0, 0.0), sc, guess=guess, warm=warm, key=key,
                          radius=MIN_TIME_WARM_RADIUS)
         results = [res]
-        if res.warm and (not res.success or res.T > T_bb * (1 + 1e-6)):
+        if res.warm and (not res.success or res.T > T_bb * (1 + MIN_TIME_SLOWER)):
             res = prob.solve(op, lim, x0, 0.0, (w1, 0.0, 0.0), sc, guess=guess, warm=False, key=key)
             results.append(res)
         if not res.success:

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from ratetable.profiles.ocp_cache import fast
 from ratetable.profiles.symbolic import SymbolicPlant
 
 __all__ = ["InverseDynamics", "inverse_dynamics", "steady_state", "mapped"]
@@ -94,9 +95,19 @@ def _inverse_function(f_v: ca.Function, accel: ca.Function, n_p: int) -> ca.Func
 MAP_CHUNK = 1024
 
 
-@functools.lru_cache(maxsize=64)
-def _map(fn: ca.Function, n: int) -> ca.Function:
-    return fn.map(n, "serial")
+@functools.lru_cache(maxsize=128)
+def _map_of(fn: ca.Function, n: int, shared: tuple[int, ...]) -> ca.Function:
+    return fn.map(f"map{n}_{fn.name()}", "serial", n, list(shared), [])
+
+
+def _map(fn: ca.Function, n: int, shared: tuple[int, ...] = ()) -> ca.Function:
+    """``fn`` mapped over ``n`` columns, the inputs ``shared`` the same for every column (not repeated).
+
+    The compiled twin's map once that is available (:func:`ratetable.profiles.ocp_cache.fast`: the same
+    values).  A shared input (the parameter vector) is passed once instead of broadcast by the map,
+    which copied it to every column: 3x the cost of the model's acceleration (measured, 1024 columns).
+    """
+    return _map_of(fast(fn), n, shared)
 
 
 class _Chunked:
@@ -105,17 +116,23 @@ class _Chunked:
     def __init__(self, fn: ca.Function, n: int):
         self.fn, self.n = fn, int(n)
 
+    def _columns(self, a) -> bool:
+        return np.ndim(a) == 2 and np.shape(a)[1] == self.n
+
     def _split(self, a, lo, hi, m):
         a = np.asarray(a, float) if not isinstance(a, (int, float)) else a
-        if np.ndim(a) == 2 and a.shape[1] == self.n:
+        if self._columns(a):
             part = a[:, lo:hi]
             return np.pad(part, ((0, 0), (0, m - part.shape[1])), mode="edge") if part.shape[1] < m else part
         return a
 
     def __call__(self, *args, **kwargs):
+        # arguments without a column per evaluation are the same for all: shared, not mapped
+        shared = tuple(sorted([k for k, a in enumerate(args) if not self._columns(a)]
+                              + [self.fn.index_in(k) for k, a in kwargs.items() if not self._columns(a)]))
         if self.n <= MAP_CHUNK:
-            return _map(self.fn, self.n)(*args, **kwargs)
-        F, m = _map(self.fn, MAP_CHUNK), MAP_CHUNK
+            return _map(self.fn, self.n, shared)(*args, **kwargs)
+        F, m = _map(self.fn, MAP_CHUNK, shared), MAP_CHUNK
         parts = []
         for lo in range(0, self.n, m):
             hi = min(lo + m, self.n)

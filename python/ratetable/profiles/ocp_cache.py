@@ -59,7 +59,7 @@ import casadi as ca
 
 from ratetable.errors import ConfigError
 
-__all__ = ["cache_dir", "compile_mode", "CachedSolver", "get_solver", "FORMAT", "CFLAGS", "STALE_LOCK"]
+__all__ = ["cache_dir", "compile_mode", "CachedSolver", "CachedFunction", "get_solver", "fast", "FORMAT", "CFLAGS", "STALE_LOCK"]
 
 #: Bumped when the way a library is produced changes.
 FORMAT = "ocp-1"
@@ -105,14 +105,18 @@ def _compiler() -> tuple[str, str] | None:
     return None if line is None else (cc, line)
 
 
-def structure_key(nlp: dict, cc_line: str) -> str:
-    """Hash of the NLP's graph and the toolchain (see module docstring)."""
-    fn = ca.Function("nlp", [nlp["x"], nlp["p"]], [nlp["f"], nlp["g"]])
+def function_key(fn: ca.Function, cc_line: str) -> str:
+    """Hash of a function's graph and the toolchain (see module docstring)."""
     h = hashlib.sha256()
     for part in (FORMAT, ca.__version__, cc_line, " ".join(CFLAGS)):
         h.update(part.encode() + b"\0")
     h.update(fn.serialize().encode())
     return h.hexdigest()[:32]
+
+
+def structure_key(nlp: dict, cc_line: str) -> str:
+    """Hash of the NLP's graph (``(x, p) -> (f, g)``) and the toolchain."""
+    return function_key(ca.Function("nlp", [nlp["x"], nlp["p"]], [nlp["f"], nlp["g"]]), cc_line)
 
 
 def _lock_alive(lock: Path) -> bool:
@@ -140,17 +144,16 @@ def _lock_alive(lock: Path) -> bool:
 _COMPILING: list = []
 
 
-class CachedSolver:
-    """IPOPT on one NLP: the virtual-machine solver until the compiled one is available.
+class _Cached:
+    """A compiled library for one CasADi object, from the cache or compiled (see module docstring).
 
-    ``current()`` returns the solver to call (it also collects a finished
-    background compilation).  ``source`` is ``'vm'``, ``'cache'`` (loaded
-    from the cache directory) or ``'compiled'`` (compiled by this process).
+    Subclasses say what the virtual-machine object is (``self.vm``), how its C code is written
+    (:meth:`_generate`) and how the library is loaded (:meth:`_open`).  ``current()`` returns the
+    object to call (it also collects a finished background compilation); ``source`` is ``'vm'``,
+    ``'cache'`` (loaded from the cache directory) or ``'compiled'`` (compiled by this process).
     """
 
-    def __init__(self, nlp: dict, opts: dict):
-        self.opts = {**opts, "expand": False}
-        self.vm = ca.nlpsol("ocp", "ipopt", nlp, self.opts)
+    def _setup(self, graph: ca.Function) -> None:
         self.compiled = None
         self.source = "vm"
         self.compile_time = None
@@ -163,12 +166,12 @@ class CachedSolver:
         if cc is None:
             warnings.warn(f"no C compiler {os.environ.get(ENV_CC, 'gcc')!r} found: the profile OCPs run in "
                           f"CasADi's virtual machine (about 10x slower); set {ENV_CC} or {ENV_MODE}=off",
-                          RuntimeWarning, stacklevel=3)
+                          RuntimeWarning, stacklevel=4)
             self.mode = "off"
             return
         self._cc = cc[0]
         d = cache_dir()
-        key = structure_key(nlp, cc[1])
+        key = function_key(graph, cc[1])
         self.path, self.lock = d / f"{key}.so", d / f"{key}.lock"
         if self.path.exists():
             self._load("cache")
@@ -207,9 +210,9 @@ class CachedSolver:
         self._tmp = Path(tempfile.mkdtemp(prefix=self.path.stem + ".", dir=self.path.parent))
         self._t0 = time.perf_counter()
         cwd = os.getcwd()
-        try:  # generate_dependencies writes into the working directory
+        try:  # CasADi's code generators write into the working directory
             os.chdir(self._tmp)
-            self.vm.generate_dependencies("ocp_nlp.c")
+            self._generate("ocp_nlp.c")
         finally:
             os.chdir(cwd)
         q = {k: shlex.quote(str(v)) for k, v in {"tmp": self._tmp, "so": self._tmp / "ocp_nlp.so",
@@ -253,12 +256,7 @@ class CachedSolver:
         self._load("cache")
 
     def _load(self, source: str) -> None:
-        solver = ca.nlpsol("ocp", "ipopt", str(self.path), self.opts)
-        for name in ("x0", "p", "lbg"):
-            if solver.nnz_in(name) != self.vm.nnz_in(name):
-                raise RuntimeError(f"compiled OCP {self.path}: input {name} has {solver.nnz_in(name)} entries, "
-                                   f"the problem {self.vm.nnz_in(name)}; delete the file (a hash collision?)")
-        self.compiled, self.source = solver, source
+        self.compiled, self.source = self._open(str(self.path)), source
 
     # -------------------------------------------------------------------------------------------
     def current(self):
@@ -274,5 +272,69 @@ class CachedSolver:
         return self.compiled if self.compiled is not None else self.vm
 
 
+class CachedSolver(_Cached):
+    """IPOPT on one NLP: the virtual-machine solver until the compiled one is available."""
+
+    def __init__(self, nlp: dict, opts: dict):
+        self.opts = {**opts, "expand": False}
+        self.vm = ca.nlpsol("ocp", "ipopt", nlp, self.opts)
+        self._setup(ca.Function("nlp", [nlp["x"], nlp["p"]], [nlp["f"], nlp["g"]]))
+
+    def _generate(self, c_file: str) -> None:
+        self.vm.generate_dependencies(c_file)
+
+    def _open(self, path: str):
+        solver = ca.nlpsol("ocp", "ipopt", path, self.opts)
+        for name in ("x0", "p", "lbg"):
+            if solver.nnz_in(name) != self.vm.nnz_in(name):
+                raise RuntimeError(f"compiled OCP {path}: input {name} has {solver.nnz_in(name)} entries, "
+                                   f"the problem {self.vm.nnz_in(name)}; delete the file (a hash collision?)")
+        return solver
+
+
+class CachedFunction(_Cached):
+    """One SX function (``fn``): its C code compiled and loaded as ``casadi.external``, same inputs and outputs.
+
+    For the numeric helpers around the OCPs (inverse dynamics, the model's acceleration and jerk, the
+    flip's density, ...), evaluated over thousands of columns per request: a map over the compiled
+    function evaluates the same operations in the same order, so the values are the virtual machine's
+    (equal bit for bit in the tests, ``tests/profiles/test_ocp_cache.py``).
+    """
+
+    def __init__(self, fn: ca.Function):
+        if not fn.is_a("SXFunction"):
+            raise TypeError(f"CachedFunction compiles SX functions only, got {fn.class_name()} {fn.name()!r}")
+        self.vm = fn
+        self._setup(fn)
+
+    def _generate(self, c_file: str) -> None:
+        self.vm.generate(c_file, {"with_header": False})
+
+    def _open(self, path: str):
+        ext = ca.external(self.vm.name(), path)
+        for k in range(self.vm.n_in()):
+            if ext.sparsity_in(k) != self.vm.sparsity_in(k):
+                raise RuntimeError(f"compiled function {path}: input {k} of {self.vm.name()!r} has another "
+                                   "shape than the function's; delete the file (a hash collision?)")
+        return ext
+
+
 def get_solver(nlp: dict, opts: dict) -> CachedSolver:
     return CachedSolver(nlp, opts)
+
+
+_FUNCTIONS: dict = {}
+
+
+def fast(fn: ca.Function) -> ca.Function:
+    """``fn`` compiled when it can be (an SX function, a compiler, mode not ``off``), else ``fn`` itself.
+
+    One :class:`CachedFunction` per function object per process; in ``background`` mode ``fn`` is
+    returned until its library is ready (the same values).
+    """
+    if not fn.is_a("SXFunction") or compile_mode() == "off":
+        return fn
+    cf = _FUNCTIONS.get(fn)
+    if cf is None:
+        cf = _FUNCTIONS[fn] = CachedFunction(fn)
+    return cf.current()

@@ -13,6 +13,7 @@ and sensor noise) are zero for design.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
@@ -168,13 +169,24 @@ class SymbolicPlant:
 
     def stiffness(self, x, v) -> np.ndarray:
         """Largest eigenvalue modulus of ``df/dx`` [1/s] at each column of ``x`` (3, n)."""
+        from ratetable.profiles.inverse import mapped
+
         x = np.atleast_2d(np.asarray(x, float))
         if x.shape[0] != 3:
             x = x.T
-        v = np.broadcast_to(np.asarray(v, float), (x.shape[1],))
-        jac = self.state_jacobian()
-        out = np.empty(x.shape[1])
-        for k in range(x.shape[1]):
-            A = np.asarray(jac(x[:, k], v[k], self.p)[0])
-            out[k] = np.max(np.abs(np.linalg.eigvals(A)))
-        return out
+        n = x.shape[1]
+        v = np.broadcast_to(np.asarray(v, float), (n,))[None, :]
+        # the Jacobians of all columns in one mapped call (columns stacked: A is 3 x 3n), then one batched eigvals
+        A = np.asarray(mapped(_state_jacobian(self.f_v, len(self.p)), n)(x, v, self.p)[0])
+        A = A.reshape(3, n, 3).transpose(1, 0, 2)
+        return np.max(np.abs(np.linalg.eigvals(A)), axis=1)
+
+
+@functools.lru_cache(maxsize=8)
+def _state_jacobian(f_v: ca.Function, n_p: int) -> ca.Function:
+    """``A(x, v, p) -> (df_v/dx, df_v/dv)``, one function per model (so its maps are cached)."""
+    x = ca.SX.sym("x", 3)
+    v = ca.SX.sym("v")
+    p = ca.SX.sym("p", n_p)
+    e = f_v(x, v, p)
+    return ca.Function("A", [x, v, p], [ca.jacobian(e, x), ca.jacobian(e, v)], ["x", "v", "p"], ["A", "B"])
