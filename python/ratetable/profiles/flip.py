@@ -188,8 +188,10 @@ def _motion(smooth: SymbolicPlant, t, x, v, idx):
     and state derivatives (same shape).
     """
     n = idx.size
-    m = _padded(n)
-    pad = np.r_[idx, np.full(m - n, idx[-1])]
+    # one CVODES run per interval, none for padding: each run costs tens of ms, building a map of a new
+    # size ~5 us per column (the maps are cached by size)
+    m = n
+    pad = idx
     F = mapped(_interval_integrator(smooth.f_v, len(smooth.p), SAMPLES + 1), m)
     h = t[pad + 1] - t[pad]
     q = np.vstack([v[pad], v[pad + 1], h, np.repeat(smooth.p[:, None], m, 1)])
