@@ -8,6 +8,15 @@ solve of that structure, in this process and in later ones, loads it
 (``nlpsol(..., "lib.so")``): the same arithmetic, bit for bit in the
 measured cases, at about a tenth of the function-evaluation time.
 
+The numeric helpers around the solves (inverse dynamics, the model's
+acceleration, jerk and derivatives, the flip density: SX functions mapped
+over thousands of columns per request, :func:`ratetable.profiles.inverse.mapped`)
+go through the same cache, one library per function (:class:`CachedFunction`,
+:func:`fast`; ``casadi.external``), with the same key, locks and modes.
+Their values are the virtual machine's bit for bit (tested); the gain is
+small (1.1-1.45x measured: these maps were dominated by the broadcast of the
+parameter vector, which the maps now take once).
+
 Where
 -----
 ``$RATETABLE_CACHE_DIR/ocp`` if that variable is set, else
