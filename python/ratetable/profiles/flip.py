@@ -149,7 +149,7 @@ def _scales(limits: Limits, a, j):
 def region(plant: SymbolicPlant, smooth: SymbolicPlant, limits: Limits, x, v) -> np.ndarray:
     """Intervals (bool, (N,)) where the two models differ at either end or a neighbour's (states ``x`` (3, N+1))."""
     n = x.shape[1]
-    P, S = np.repeat(plant.p[:, None], n, 1), np.repeat(smooth.p[:, None], n, 1)
+    P, S = plant.p, smooth.p  # shared by every column
     a_r = np.asarray(mapped(plant.accel, n)(x, P)).ravel()
     a_s = np.asarray(mapped(smooth.accel, n)(x, S)).ravel()
     j_r = np.asarray(mapped(plant.jerk, n)(x, v[None, :], P)).ravel()
@@ -188,8 +188,10 @@ def _motion(smooth: SymbolicPlant, t, x, v, idx):
     and state derivatives (same shape).
     """
     n = idx.size
-    m = _padded(n)
-    pad = np.r_[idx, np.full(m - n, idx[-1])]
+    # one CVODES run per interval, none for padding: each run costs tens of ms, building a map of a new
+    # size ~5 us per column (the maps are cached by size)
+    m = n
+    pad = idx
     F = mapped(_interval_integrator(smooth.f_v, len(smooth.p), SAMPLES + 1), m)
     h = t[pad + 1] - t[pad]
     q = np.vstack([v[pad], v[pad + 1], h, np.repeat(smooth.p[:, None], m, 1)])
@@ -245,7 +247,7 @@ def compensate(plant: SymbolicPlant, smoothing: Smoothing, limits: Limits, t, x,
     smooth = smoothing.plant
     t, v = np.asarray(t, float), np.asarray(v, float)
     x = np.asarray(x, float)
-    P = np.repeat(smooth.p[:, None], t.size, 1)
+    P = smooth.p  # shared by every column
     a_nodes = np.asarray(mapped(smooth.accel, t.size)(x, P)).ravel()
     mask = region(plant, smooth, limits, x, v)
     peaks = {"current": 0.0, "voltage": 0.0}
