@@ -3,7 +3,7 @@
 Closed-loop runs (the table FMU, virtual sensors with their long-time terms, the PI rate loop on
 ``gyro_w`` at 1 kHz) hold 1, 0.1, 0.01 and 0.001 deg/s.  After a ramp (0.2 s) and a settle (0.5 s),
 the run's span is cut into non-overlapping averaging windows of each angle (0.001, 0.01, 0.1, 1 deg:
-``L = angle / rate``), at most ``MAX_WINDOWS`` per run; a window longer than the span is not run
+``L = angle / rate``), all of them (2 to 2000 per run); a window longer than the span is not run
 ("-").  The true mean rate of a window is ``(phi[end] - phi[start]) / L`` (the FMU's true angle).
 Estimators of it:
 
@@ -15,7 +15,8 @@ Estimators of it:
 * ``kf``: the trapezoid mean of the Kalman filter's rate, running from the start of the run;
 * ``ks``: the Kalman RTS smoother over the window's frames only: its angle difference over L;
 * ``window``: the windowed maximum likelihood (:func:`ratetable.estimators.window.window_ml`) over the
-  window's frames only: its angle difference over L;
+  window's frames only: its angle difference over L (these two solve once per window: only the first
+  ``PER_WINDOW_SOLVES`` windows of each run);
 * ``ks_run``, ``window_run``: the same two offline estimators over the whole run (from rest), every
   window's mean rate from one solution: the bias known from the whole run, the window's ends from the
   readings on both sides of them.
@@ -87,10 +88,12 @@ ALLAN_SERIES = ("enc_diff", "gyro", "pm", "kf", "ks_run", "window_run", "window_
 #: on a segment reference).
 POSITION_PI = {"kind": "pi", "mode": "position", "angle_feedback": "enc_phi", "kp": CONTROLLER["kp"],
                "ki": CONTROLLER["ki"], "feedforward": False}
-MAX_WINDOWS = 4
+#: The per-window solvers (``ks``, ``window``) run on the first this many windows of each run; every other
+#: estimator on all the run's non-overlapping windows.
+PER_WINDOW_SOLVES = 4
 T0, RAMP, SETTLE = 1e-3, 0.2, 0.5
 #: Run time after the last window [s]: the whole-run smoothers see readings on both sides of every window's
-#: end (the windowed ML's angle at a span's last sample rests on one gyro reading, 2 T0 sigma_g: README).
+#: end (a whole-run solution at the run's last sample is a filter's, one-sided: its error is 1.3x the inside's; README).
 MARGIN = 0.1
 DPH = math.pi / 180 / 3600  # 1 deg/h [rad/s]
 SPAN_DEFAULT, SPAN_FULL = 2.0, 20.0
@@ -119,8 +122,8 @@ def register(sub) -> None:
 
 
 def _windows(L: float, span: float, n_total: int) -> list[tuple[int, int]]:
-    """Sample index pairs (i0, i1) of the non-overlapping windows of length L in the run's span (the run's
-    last ``MARGIN`` seconds excluded)."""
+    """Sample index pairs (i0, i1) of all the non-overlapping windows of length L in the run's span (the
+    run's last ``MARGIN`` seconds excluded)."""
     i_start = int(round((RAMP + SETTLE) / T0))
     n = int(round(L / T0))
     if n < 1 or L > span + 1e-12:
@@ -128,7 +131,7 @@ def _windows(L: float, span: float, n_total: int) -> list[tuple[int, int]]:
     out = []
     i0 = i_start
     n_end = n_total - int(round(MARGIN / T0))
-    while len(out) < MAX_WINDOWS and i0 + n < n_end:
+    while i0 + n < n_end:
         out.append((i0, i0 + n))
         i0 += n
     return out
@@ -284,7 +287,7 @@ def _one_run(fmu, suite, w: float, seed, span: float, models: dict) -> dict:
     bias: dict = {}
     for ang in ANGLES_DEG:
         L = math.radians(ang) / w
-        for i0, i1 in _windows(L, span, n_total):
+        for j, (i0, i1) in enumerate(_windows(L, span, n_total)):
             Lw = (i1 - i0) * T0
             truth = (phi[i1] - phi[i0]) / Lw
             sl = slice(i0, i1 + 1)
@@ -292,14 +295,16 @@ def _one_run(fmu, suite, w: float, seed, span: float, models: dict) -> dict:
             e = {"enc_ls": np.polyfit(tt, z[sl], 1)[0], "enc_2pt": (z[i1] - z[i0]) / Lw,
                  "gyro": trapezoid(cols["gyro_w"][sl], tt) / Lw, "pm": trapezoid(w_pm[sl], tt) / Lw,
                  "kf": trapezoid(w_kf[sl], tt) / Lw}
-            xs, _ = ks.smooth(frames[sl], w0=w)
-            e["ks"] = (xs[-1, 0] - xs[0, 0]) / Lw
             b_true_mean = float(np.mean(b_true[sl]))
-            b = {"kf": b_kf[i1], "ks": float(np.mean(reading_bias(xs[:, 3]))),
-                 "ks_run": float(np.mean(b_ks_run[sl])), "window_run": b_w_run, "window_stream": b_ws[i1],
+            b = {"kf": b_kf[i1], "ks_run": float(np.mean(b_ks_run[sl])), "window_run": b_w_run,
+                 "window_stream": b_ws[i1],
                  # the switch-on draw held: its error is the wander of the true bias since switch-on
                  "drawn": b_true[0]}
-            if i1 - i0 + 1 >= 3:
+            if j < PER_WINDOW_SOLVES:
+                xs, _ = ks.smooth(frames[sl], w0=w)
+                e["ks"] = (xs[-1, 0] - xs[0, 0]) / Lw
+                b["ks"] = float(np.mean(reading_bias(xs[:, 3])))
+            if j < PER_WINDOW_SOLVES and i1 - i0 + 1 >= 3:
                 sol = wm.solve(frames[sl])
                 e["window"] = (sol.phi[-1] - sol.phi[0]) / Lw
                 b["window"] = float(reading_bias(sol.params[bname]))
