@@ -26,7 +26,8 @@ The offline ones (``enc_ls``, ``enc_2pt``, ``ks``, ``window``) see only the wind
 run up to the window's end. ``bound``: the Gaussian combination of the encoder's least-squares slope (``sd =
 sigma_e sqrt(12 / (T0^2 n (n^2 - 1)))``, n readings, sigma_e the encoder law's s.d. over the circle) and the
 gyro's mean (``sqrt(N^2 / L + d^2 / 3 + (w sf)^2 / 3)``): ``(1 / sd_enc^2 + 1 / sd_gyro^2)^(-1/2)``. Errors
-are in % of the rate; ``rms_se`` is the Monte Carlo standard error of the RMS (delta method).
+are in % of the rate; ``rms_se`` is the Monte Carlo standard error of the RMS (delta method, the windows'
+correlation in sequence counted: :func:`_rms`).
 ``window_stream``: the streaming windowed ML as the loop runs it
 (:class:`ratetable.estimators.window.WindowRateEstimator`, a solve every 100 periods, the gyro corrected by
 the current estimates between solves), replayed on the run's frames from its start.
@@ -424,16 +425,32 @@ def run(args) -> int:
 
 
 def _rms(e) -> tuple[float, float, int]:
-    """RMS of the errors ``e``, its Monte Carlo standard error (delta method: ``sd(e^2) / sqrt(n) / (2 RMS)``)
-    and ``n``; NaN where there are none (and the standard error with one)."""
+    """RMS of the errors ``e``, its Monte Carlo standard error and ``n``; NaN where there are none (and the
+    standard error with one).
+
+    Standard error by the delta method, ``sd(e^2) sqrt(tau / n) / (2 RMS)``, with the integrated
+    autocorrelation time ``tau = 1 + 2 sum_l rho_l`` of the squared errors in window order (the lags up to
+    the first non-positive ``rho_l``, at most 50): a run's windows are in sequence and not independent
+    (adjacent windows share an end sample; one run's bias error is common to all its windows).
+    """
     import numpy as np
 
     e = np.asarray(e, dtype=float)
     if not e.size:
         return math.nan, math.nan, 0
-    ms = float(np.mean(e**2))
-    se = (float(np.std(e**2, ddof=1)) / math.sqrt(e.size) / (2 * math.sqrt(ms))
-          if e.size > 1 and ms > 0 else math.nan)
+    x = e**2
+    ms = float(np.mean(x))
+    if e.size < 2 or ms <= 0:
+        return math.sqrt(ms), math.nan, int(e.size)
+    xc = x - ms
+    v = float(np.mean(xc**2))
+    tau = 1.0
+    for lag in range(1, min(e.size - 1, 50) + 1):
+        r = float(np.mean(xc[:-lag] * xc[lag:])) / v if v > 0 else 0.0
+        if r <= 0:
+            break
+        tau += 2 * r
+    se = float(np.std(x, ddof=1)) * math.sqrt(tau / e.size) / (2 * math.sqrt(ms))
     return math.sqrt(ms), se, int(e.size)
 
 
@@ -465,7 +482,8 @@ def _print_table(rows, brows, grades) -> None:
     def f(v):
         return "-" if not math.isfinite(v) else f"{v:.3g}"
 
-    print("error of the mean rate over the averaging angle, RMS in % of the rate (windows per cell in brackets)")
+    print("error of the mean rate over the averaging angle, RMS in % of the rate (n: windows per cell; ks and window: "
+          f"the first {PER_WINDOW_SOLVES} of each run)")
     for g in grades:
         print(f"\n{g}, encoder-0.3as, 1 kHz, PI on gyro_w")
         print("| rate deg/s | angle deg | window s | n | " + " | ".join(ESTIMATORS) + " | bound |")
