@@ -3,7 +3,8 @@
 * study.csv has a row for every grade, rate, averaging angle and estimator, the bound beside each; the
   encoder's two-point difference, whose error law is known (``sqrt(2) sigma_e / L``, sigma_e the encoder
   law's s.d. over the circle), has its RMS within 0.5-1.6 x of it in the 10 ms windows of the runs pooled
-  (1 deg/s over 0.01 deg and 0.1 deg/s over 0.001 deg: 8 windows, the RMS's own s.d. ~25 %); the three
+  (1 deg/s over 0.01 deg and 0.1 deg/s over 0.001 deg: all 400 non-overlapping windows of the 2 s spans, the
+  RMS's own s.d. ~4 %; the tolerance is the sector laws' spread about the circle's s.d.); the three
   feedbacks' stability rows have the same windows (four: gyro, encoder position, windowed-ML rate and
   windowed-ML position); the plot is written;
 * allan.csv: the gyro's and the encoder difference's error follow their white laws (``N / sqrt(tau)``,
@@ -20,6 +21,7 @@ import math
 import pytest
 
 from ratetable.cli import main
+from ratetable.cli.lowrate_study import SPAN_DEFAULT
 from ratetable.sensors import ENCODER_03
 
 
@@ -47,7 +49,8 @@ def test_lowrate_study_writes_the_table_and_the_two_point_error_follows_its_law(
             w = float(r["rate_dps"]) * math.pi / 180
             sq += (float(r["rms_pct"]) / 100 * w) ** 2 * int(r["windows"])
             count += int(r["windows"])
-    assert count == 8
+    # all the non-overlapping 10 ms windows of the span, in both cells
+    assert count == 2 * round(SPAN_DEFAULT / 0.01)
     pooled = math.sqrt(sq / count)
     law = math.sqrt(2) * se / 0.01
     assert 0.5 < pooled / law < 1.6, (pooled, law)
