@@ -4,7 +4,7 @@
   encoder's two-point difference, whose error law is known (``sqrt(2) sigma_e / L``, sigma_e the encoder
   law's s.d. over the circle), has its RMS within 0.5-1.6 x of it in the 10 ms windows of the runs pooled
   (1 deg/s over 0.01 deg and 0.1 deg/s over 0.001 deg: all 400 non-overlapping windows of the 2 s spans, the
-  RMS's own s.d. ~4 %; the tolerance is the sector laws' spread about the circle's s.d.); the three
+  RMS's own s.d. ~4 %; the tolerance is the one set for 8 windows, not tightened); the three
   feedbacks' stability rows have the same windows (four: gyro, encoder position, windowed-ML rate and
   windowed-ML position); the plot is written;
 * allan.csv: the gyro's and the encoder difference's error follow their white laws (``N / sqrt(tau)``,
