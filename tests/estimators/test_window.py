@@ -64,11 +64,11 @@ def _nll_by_hand(xphys, T, q, data, gyro, acc, r=R_ACC):
     """The window's negative log-likelihood (module docstring), typed from the equations, and its gradient."""
     z, (lw, mu, sg), yg, yt = data
     n = len(z)
-    phi = xphys[: n + 2]  # phi[-2 .. n-1]: two ghosts before the first sample
+    phi = xphys[: n + 2]  # phi[-1 .. n]: a ghost each side
     b, s, c = xphys[n + 2:]
-    w = (phi[2:] - phi[1:-1]) / T                     # backward differences at samples 0 .. n-1
-    a = (phi[2:] - 2 * phi[1:-1] + phi[:-2]) / T**2
-    res = (z - phi[2:])[:, None]
+    w = (phi[1:-1] - phi[:-2]) / T                    # backward differences at samples 0 .. n-1
+    a = (phi[2:] - 2 * phi[1:-1] + phi[:-2]) / T**2   # central second differences
+    res = (z - phi[1:-1])[:, None]
     comp = lw - 0.5 * ((res - mu) / sg) ** 2 - np.log(sg)
     top = comp.max(axis=1)
     ex = np.exp(comp - top[:, None])
@@ -80,12 +80,12 @@ def _nll_by_hand(xphys, T, q, data, gyro, acc, r=R_ACC):
     # gradient: d(-lse)/dphi = dlse/dres (res = z - phi), softmax-weighted component slopes
     dlse = np.sum(ex / ex.sum(axis=1, keepdims=True) * (-(res - mu) / sg**2), axis=1)
     g = np.zeros_like(xphys)
-    g[2:n + 2] += dlse
+    g[1:n + 1] += dlse
     gw = -eg * (1 + s) / sgg**2
     ga = -et * kap / sgt**2 + a * T / q
-    g[2:n + 2] += gw / T + ga / T**2
-    g[1:n + 1] += -gw / T - 2 * ga / T**2
-    g[:n] += ga / T**2
+    g[1:n + 1] += gw / T - 2 * ga / T**2
+    g[:n] += -gw / T + ga / T**2
+    g[2:n + 2] += ga / T**2
     g[n + 2] = -np.sum(eg) / sgg**2
     g[n + 3] = -np.sum(eg * w) / sgg**2
     g[n + 4] = -np.sum(et) / sgt**2
@@ -101,16 +101,16 @@ def test_window_equals_brute_force_maximiser(seed, phi0_deg):
     sol = window_ml(frames, sensors, T0=T, accel_psd=q)
     assert sol.status == "Solve_Succeeded"
     d = np.array([MEMS_GYRO.bias_bound, MEMS_GYRO.sf_bound, SERVO_ACCELEROMETER.bias_bound])
-    # the ghosts from the product's rate and acceleration at sample 0: phi[-1] = phi[0] - T w[0],
-    # phi[-2] = phi[-1] - T (w[0] - T a[0])
-    g1 = sol.phi[0] - T * sol.w[0]
-    g2 = g1 - T * (sol.w[0] - T * sol.a[0])
-    x_prod = np.concatenate([[g2, g1], sol.phi, [sol.params["b_gyro"], sol.params["s_gyro"],
-                                                sol.params["c_tangential"]]])
+    x_prod = np.concatenate([[sol.phi[0] - sol.w[0] * T], sol.phi, [sol.phi[-1] + sol.w[-1] * T],
+                             [sol.params["b_gyro"], sol.params["s_gyro"], sol.params["c_tangential"]]])
+    # the ghosts from the product's rate and acceleration at the ends: phi[-1] = phi[0] - T w[0],
+    # phi[n] = 2 phi[n-1] - phi[n-2] + T^2 a[n-1]
+    x_prod[0] = sol.phi[0] - T * sol.w[0]
+    x_prod[n + 1] = 2 * sol.phi[n - 1] - sol.phi[n - 2] + T**2 * sol.a[n - 1]
     # brute force in its own scaling: angles about the corrected readings in encoder s.d., parameters by bound
     data = _window_data(frames, ENCODER_03)
     z = data[0]
-    zx = np.concatenate([[z[0] - 2 * (z[1] - z[0]), z[0] - (z[1] - z[0])], z])
+    zx = np.concatenate([[z[0] - (z[1] - z[0])], z, [z[-1] + (z[-1] - z[-2])]])
     se = math.sqrt(ENCODER_03.error_law().var())
 
     def phys(u):
@@ -139,7 +139,7 @@ def test_window_equals_brute_force_maximiser(seed, phi0_deg):
     f_prod = _nll_by_hand(x_prod, T, q, data, MEMS_GYRO, SERVO_ACCELEROMETER)[0]
     assert f_prod <= best.fun + 1e-6, (f_prod, best.fun)
     xb = phys(best.x)
-    wb = (xb[2:n + 2] - xb[1:n + 1]) / T
+    wb = (xb[1:n + 1] - xb[:n]) / T
     sg = MEMS_GYRO.noise_sigma(T)
     assert np.max(np.abs(wb - sol.w)) < 0.05 * sg, (wb - sol.w) / sg
     # the bias is identified only with the scale factor at this constant rate: b + s w agrees

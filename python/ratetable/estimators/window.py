@@ -2,20 +2,23 @@
 run-constant error parameters together, under the sensors' own laws, by CasADi + IPOPT.
 
 Unknowns of a window of ``n`` samples ``k = 0 .. n-1`` at period ``T``: the angle at every sample and at
-two ghost samples before the first, ``phi[-2 .. n-1]``, and per gyro its bias ``b`` and scale-factor error
-``s``, per tangential accelerometer its bias ``c``.  Rate and acceleration at sample k are the backward
-differences (the rate over the period ending at sample k, the acceleration of the two periods ending there)::
+one ghost sample each side, ``phi[-1 .. n]``, and per gyro its bias ``b`` and scale-factor error ``s``,
+per tangential accelerometer its bias ``c``.  The rate at sample k is the backward difference (the mean
+rate over the period ending at sample k), the acceleration the central second difference::
 
-    w[k] = (phi[k] - phi[k-1]) / T,     a[k] = (phi[k] - 2 phi[k-1] + phi[k-2]) / T^2
+    w[k] = (phi[k] - phi[k-1]) / T,     a[k] = (phi[k+1] - 2 phi[k] + phi[k-1]) / T^2
 
-so every gyro reading ties an angle to its neighbour one sample back: the angles form one chain (a central
-difference ``(phi[k+1] - phi[k-1]) / 2T`` would tie only every other sample, two chains each carrying half
-the gyro's readings, and leave a span's last angle on one reading over ``2T``), and a window's last angle
-rests on its own encoder reading and the gyro readings before it, as a filter's.  The ghosts ``phi[-2]``,
-``phi[-1]`` are fixed by the first gyro reading and the motion term only (in the streaming form by the
-arrival cost: they are the previous window's last two angles).  The reading ``y[k]`` of the gyro, a sample
-of the rate at ``t_k``, is modelled as the mean rate over the period before it: half a period of lag, whose
-error over a span telescopes to ``T (w(t_b) - w(t_a)) / 2``.
+So every gyro reading ties an angle to its neighbour one sample back and the angles are one chain.  (The
+central difference ``(phi[k+1] - phi[k-1]) / 2T``, before issue 19, tied only every other sample: two
+chains, each with half the gyro's readings, tied to each other only by the encoder, the accelerometer and
+the loose motion term.)  The acceleration stays centred on its sample, where the tangential accelerometer
+samples it (a backward second difference, one period late, cost 12 % at 1 deg/s over 1 ms in
+``ratetable lowrate-study``).  The ghost ``phi[-1]`` is fixed by the first gyro reading and the first
+acceleration, ``phi[n]`` by the last acceleration only (it absorbs the last accelerometer reading and
+motion term): a window's last angle rests on its own encoder reading, the gyro readings before it and the
+accelerations, as a filter's.  The gyro's reading ``y[k]``, a sample of the rate at ``t_k``, is modelled as
+the mean rate over the period before it: half a period of lag, whose error over a span telescopes to
+``T (w(t_b) - w(t_a)) / 2``.
 
 Negative log-likelihood minimised (each term only where the reading is there)::
 
@@ -36,7 +39,7 @@ parameters' arrival covariance grows by the grades' bias random walk (as the Kal
 
 :func:`window_ml` is the batch (smoother) form over any span of frames.  :class:`WindowRateEstimator`
 is the streaming form: every ``every`` periods (default 100: 10 Hz at 1 kHz) it solves the window of the
-last ``every`` frames with a Gaussian arrival cost on ``(phi[-2], phi[-1], b, s, c)`` from the previous
+last ``every`` frames with a Gaussian arrival cost on ``(phi[-1], phi[0], b, s, c)`` from the previous
 solve (the inverse Hessian of its objective at its solution: the past summarised to second order, the
 window exact); between solves it answers every period with the gyro corrected by the current estimates,
 ``w = (y - b) / (1 + s)``.  The solve runs inside the ``update`` of the period that completes a window:
@@ -171,15 +174,15 @@ class WindowModel:
         import casadi as ca
 
         T, np_ = self.T0, self.n_params
-        u = ca.MX.sym("u", n + 2)         # (phi - phi_ref) / phi_scale at samples -2 .. n-1
+        u = ca.MX.sym("u", n + 2)         # (phi - phi_ref) / phi_scale at samples -1 .. n
         v = ca.MX.sym("v", np_)           # params / p_scale
-        ref = ca.MX.sym("ref", n + 2)     # phi_ref [rad] at -2 .. n-1 (offsets only enter the encoder term)
+        ref = ca.MX.sym("ref", n + 2)     # phi_ref [rad] at -1 .. n (offsets only enter the encoder term)
         ps = self.phi_scale
         dphi = ps * u
-        # backward differences at samples 0 .. n-1 (module docstring)
-        w_ref = (ref[2:] - ref[1:-1]) / T
+        # the rate: backward differences; the acceleration: central ones (module docstring)
+        w_ref = (ref[1:-1] - ref[:-2]) / T
         a_ref = (ref[2:] - 2 * ref[1:-1] + ref[:-2]) / T**2
-        w = w_ref + (dphi[2:] - dphi[1:-1]) / T
+        w = w_ref + (dphi[1:-1] - dphi[:-2]) / T
         a = a_ref + (dphi[2:] - 2 * dphi[1:-1] + dphi[:-2]) / T**2
         pars, f = [ref], 0
         ng = len(self.gyros)
@@ -188,7 +191,7 @@ class WindowModel:
             z, mask = ca.MX.sym(f"ze{j}", n), ca.MX.sym(f"me{j}", n)
             lw, mu, sg = (ca.MX.sym(f"{c}{j}", n, self.K) for c in ("lw", "mu", "sg"))
             pars += [z, mask, lw, mu, sg]
-            res = z - ref[2:] - dphi[2:]  # z - phi[k], the residual of the encoder reading
+            res = z - ref[1:-1] - dphi[1:-1]  # z - phi[k], the residual of the encoder reading
             terms = [lw[:, i] - 0.5 * ((res - mu[:, i]) / sg[:, i]) ** 2 - ca.log(sg[:, i]) for i in range(self.K)]
             top = terms[0]
             for t in terms[1:]:
@@ -210,7 +213,7 @@ class WindowModel:
             f += ca.dot(mask, (y - kap * a - c) ** 2) / (2 * sig**2)
         # motion: a ~ N(0, q / T) per sample (rate random walk)
         f += ca.sumsqr(a) * T / (2 * self.q)
-        # arrival: Gaussian on x0 = (u at phi[-2], phi[-1], v) about m with information I (scaled units)
+        # arrival: Gaussian on x0 = (u[-1], u[0], v) about m with information I (scaled units)
         na = 2 + np_
         am, ai = ca.MX.sym("am", na), ca.MX.sym("ai", na, na)
         pars += [am, ai]
@@ -274,13 +277,13 @@ class WindowModel:
 
     def reference(self, data: dict, n: int, phi_start: float | None = None, w_start: float | None = None,
                   params: np.ndarray | None = None) -> np.ndarray:
-        """A reference angle trajectory at samples -2 .. n-1 (the initial guess; offsets are solved about it).
+        """A reference angle trajectory at samples -1 .. n (the initial guess; offsets are solved about it).
 
         The gyros' corrected mean reading integrated, its start and slope fitted to the encoder's readings
         by least squares (no encoder: from ``phi_start``); no gyro: the encoder's least-squares line.
         """
         T = self.T0
-        t = T * np.arange(-2, n)
+        t = T * np.arange(-1, n + 1)
         prm = np.zeros(self.n_params) if params is None else params
         ng = len(self.gyros)
         wg = None
@@ -299,11 +302,11 @@ class WindowModel:
         enc_t, enc_z = [], []
         for e in self.encs:
             z, m, *_ = data[e.name]
-            enc_t.append(t[2:][m > 0]), enc_z.append(z[m > 0])
+            enc_t.append(t[1:-1][m > 0]), enc_z.append(z[m > 0])
         et = np.concatenate(enc_t) if enc_t else np.zeros(0)
         ez = np.concatenate(enc_z) if enc_z else np.zeros(0)
         if wg is not None:
-            wx = np.concatenate([[wg[0], wg[0]], wg])
+            wx = np.concatenate([[wg[0]], wg, [wg[-1]]])
             cum = np.concatenate([[0.0], np.cumsum(0.5 * T * (wx[1:] + wx[:-1]))])
             if ez.size >= 2 and phi_start is None:
                 ci = np.interp(et, t, cum)
@@ -312,7 +315,7 @@ class WindowModel:
                 return cum + c0 + c1 * t
             if ez.size and phi_start is None:
                 return cum + float(np.mean(ez - np.interp(et, t, cum)))
-            return cum - cum[2] + (0.0 if phi_start is None else phi_start)
+            return cum - cum[1] + (0.0 if phi_start is None else phi_start)
         if ez.size >= 2:
             A = np.vstack([np.ones_like(et), et]).T
             (c0, c1), *_ = np.linalg.lstsq(A, ez, rcond=None)
@@ -325,9 +328,9 @@ class WindowModel:
               data: dict | None = None, offsets: bool = True) -> WindowSolution:
         """Maximise the window's likelihood over ``frames`` (at least 3).
 
-        ``ref``: the reference trajectory at -2 .. n-1 (default :meth:`reference`); ``arrival``: ``(m, I)`` of
-        the Gaussian arrival cost on ``(u[0], u[1], v)`` (the ghosts phi[-2], phi[-1]) in scaled units
-        (default none); ``x0``: initial scaled unknowns (default 0: the reference, parameters 0).  ``offsets``: also start IPOPT from the
+        ``ref``: the reference trajectory at -1 .. n (default :meth:`reference`); ``arrival``: ``(m, I)`` of
+        the Gaussian arrival cost on ``(u[-1], u[0], v)`` in scaled units (default none); ``x0``: initial
+        scaled unknowns (default 0: the reference, parameters 0).  ``offsets``: also start IPOPT from the
         trajectory shifted by every difference of two mixture means of the window's encoder laws, and keep
         the best: a multimodal encoder law makes a short window's likelihood multimodal in the common
         angle offset (a shift by ``m_i - m_j`` moves the readings from one component to the other).
@@ -379,22 +382,22 @@ class WindowModel:
     def _solution(self, x, p, ref, nll, status, hess, wfun) -> WindowSolution:
         n = len(ref) - 2
         w, a = (np.asarray(q).ravel() for q in wfun(x, p))
-        phi = ref[2:] + self.phi_scale * x[2:n + 2]
+        phi = ref[1:-1] + self.phi_scale * x[1:n + 1]
         H = hess(x, p)
         cov = self._cov_rows(H, n)
         prm = x[n + 2:] * self.p_scale
         sd = {}
         for i, name in enumerate(self.param_names):
             sd[name] = math.sqrt(max(cov["v"][i, n + 2 + i], 0.0)) * self.p_scale[i] if cov["free"][i] else 0.0
-        # mean rate over the window: (phi[n-1] - phi[0]) / ((n - 1) T) (u[n+1] and u[2]), in scaled units
+        # mean rate over the window: (phi[n-1] - phi[0]) / ((n - 1) T), in scaled units
         g = np.zeros(n + 2 + self.n_params)
-        g[n + 1], g[2] = 1.0, -1.0
+        g[n], g[1] = 1.0, -1.0
         sd["w_mean"] = math.sqrt(max(float(g @ cov["solve"](g)), 0.0)) * self.phi_scale / ((n - 1) * self.T0)
         self.last_cov = cov
         return WindowSolution(phi, w, a, dict(zip(self.param_names, prm)), sd, nll, status, x)
 
     def _cov_rows(self, H, n: int) -> dict:
-        """Rows of the inverse Hessian: ``"v"`` the parameters', ``"end"`` those of u[n], u[n+1] (the last two angles, phi[n-2], phi[n-1]); ``"solve"``.
+        """Rows of the inverse Hessian: ``"v"`` the parameters', ``"end"`` those of u[n-1], u[n]; ``"solve"``.
 
         The Hessian is banded (width 2) in the angles plus dense parameter rows: block elimination with a
         banded LU of the angle block.  The uniform prior's curvature ``3 / d^2`` (its variance ``d^2 / 3``,
@@ -482,7 +485,7 @@ class WindowRateEstimator(StreamingEstimator):
         self.k = 0
         self.params = np.zeros(m.n_params)
         self.sd = dict.fromkeys(m.param_names, math.nan)
-        self._arrival = None       # (phi[-2], phi[-1]) [rad] of the next window: mean, info in scaled units, set after a solve
+        self._arrival = None       # (phi[-1], phi[0]) [rad] mean, info in scaled units, set after a solve
         self._w_start = self.w0 if w0 is None else float(w0)
         self._w = self._w_start
         self.solves = 0
@@ -581,11 +584,11 @@ class WindowRateEstimator(StreamingEstimator):
             if not m.encs:  # the angle is unobservable: anchor it (and the rate) at the known start
                 ref = m.reference(data, n, phi_start=0.0, w_start=self._w_start, params=self.params)
         else:
-            (p_m2, p_m1), info, vmean = self._arrival
-            ref = m.reference(data, n, phi_start=p_m1, w_start=self._w, params=self.params)
-            # the reference passes through the arrival's angles: shift its two ghosts onto them
-            ref = ref - ref[1] + p_m1
-            ref[0] = p_m2
+            (p_prev, p0), info, vmean = self._arrival
+            ref = m.reference(data, n, phi_start=p0, w_start=self._w, params=self.params)
+            # the reference passes through the arrival's angles: shift its first two samples onto them
+            ref = ref - ref[1] + p0
+            ref[0] = p_prev
             am = np.concatenate([[0.0, 0.0], vmean])
             arrival = (am, info)
         x0 = np.zeros(n + 2 + m.n_params)
@@ -601,7 +604,7 @@ class WindowRateEstimator(StreamingEstimator):
         self.params = np.array([sol.params[k] for k in m.param_names])
         self.sd = dict(sol.sd)
         self.last_solution = sol
-        # the arrival of the next window: the marginal of (phi[n-2], phi[n-1], v) at this solution (its ghosts)
+        # the arrival of the next window: the marginal of (phi[n-1], phi[n], v) at this solution
         cov = m.last_cov
         sel = [n, n + 1] + list(range(n + 2, n + 2 + m.n_params))
         rows = np.vstack([cov["end"], cov["v"]])
@@ -616,9 +619,9 @@ class WindowRateEstimator(StreamingEstimator):
         ev, V = np.linalg.eigh(0.5 * (Ii + Ii.T))
         info[np.ix_(free, free)] = (V * np.maximum(ev, 0.0)) @ V.T
         # scaled units of the next window: u = (phi - ref) / phi_scale with the next ref through these angles
-        phi_m2 = float(ref[n] + m.phi_scale * sol.x[n])
-        phi_m1 = float(ref[n + 1] + m.phi_scale * sol.x[n + 1])
-        self._arrival = ((phi_m2, phi_m1), info, sol.x[n + 2:].copy())
+        phi_end = float(ref[n] + m.phi_scale * sol.x[n])
+        phi_ghost = float(ref[n + 1] + m.phi_scale * sol.x[n + 1])
+        self._arrival = ((phi_end, phi_ghost), info, sol.x[n + 2:].copy())
         self._w = float(sol.w[-1])
 
     def bias_estimates(self) -> dict[str, float]:
