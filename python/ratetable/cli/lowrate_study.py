@@ -94,7 +94,7 @@ POSITION_PI = {"kind": "pi", "mode": "position", "angle_feedback": "enc_phi", "k
 PER_WINDOW_SOLVES = 4
 T0, RAMP, SETTLE = 1e-3, 0.2, 0.5
 #: Run time after the last window [s]: the whole-run smoothers see readings on both sides of every window's
-#: end (a whole-run solution at the run's last sample is a filter's, one-sided: its error is 1.3x the inside's; README).
+#: end (a whole-run solution at the run's last sample is a filter's, one-sided: ~2x the inside's error; docs/fusion.md §8).
 MARGIN = 0.1
 DPH = math.pi / 180 / 3600  # 1 deg/h [rad/s]
 SPAN_DEFAULT, SPAN_FULL = 2.0, 20.0
