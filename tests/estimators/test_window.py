@@ -64,10 +64,10 @@ def _nll_by_hand(xphys, T, q, data, gyro, acc, r=R_ACC):
     """The window's negative log-likelihood (module docstring), typed from the equations, and its gradient."""
     z, (lw, mu, sg), yg, yt = data
     n = len(z)
-    phi = xphys[: n + 2]
+    phi = xphys[: n + 2]  # phi[-1 .. n]: a ghost each side
     b, s, c = xphys[n + 2:]
-    w = (phi[2:] - phi[:-2]) / (2 * T)
-    a = (phi[2:] - 2 * phi[1:-1] + phi[:-2]) / T**2
+    w = (phi[1:-1] - phi[:-2]) / T                    # backward differences at samples 0 .. n-1
+    a = (phi[2:] - 2 * phi[1:-1] + phi[:-2]) / T**2   # central second differences
     res = (z - phi[1:-1])[:, None]
     comp = lw - 0.5 * ((res - mu) / sg) ** 2 - np.log(sg)
     top = comp.max(axis=1)
@@ -83,9 +83,9 @@ def _nll_by_hand(xphys, T, q, data, gyro, acc, r=R_ACC):
     g[1:n + 1] += dlse
     gw = -eg * (1 + s) / sgg**2
     ga = -et * kap / sgt**2 + a * T / q
-    g[2:n + 2] += gw / (2 * T) + ga / T**2
-    g[:n] += -gw / (2 * T) + ga / T**2
-    g[1:n + 1] += -2 * ga / T**2
+    g[1:n + 1] += gw / T - 2 * ga / T**2
+    g[:n] += -gw / T + ga / T**2
+    g[2:n + 2] += ga / T**2
     g[n + 2] = -np.sum(eg) / sgg**2
     g[n + 3] = -np.sum(eg * w) / sgg**2
     g[n + 4] = -np.sum(et) / sgt**2
@@ -103,9 +103,10 @@ def test_window_equals_brute_force_maximiser(seed, phi0_deg):
     d = np.array([MEMS_GYRO.bias_bound, MEMS_GYRO.sf_bound, SERVO_ACCELEROMETER.bias_bound])
     x_prod = np.concatenate([[sol.phi[0] - sol.w[0] * T], sol.phi, [sol.phi[-1] + sol.w[-1] * T],
                              [sol.params["b_gyro"], sol.params["s_gyro"], sol.params["c_tangential"]]])
-    # the ghosts from the product's rates at the ends: phi[-1] = phi[1] - 2 T w[0], phi[n] = phi[n-2] + 2 T w[n-1]
-    x_prod[0] = sol.phi[1] - 2 * T * sol.w[0]
-    x_prod[n + 1] = sol.phi[n - 2] + 2 * T * sol.w[n - 1]
+    # the ghosts from the product's rate and acceleration at the ends: phi[-1] = phi[0] - T w[0],
+    # phi[n] = 2 phi[n-1] - phi[n-2] + T^2 a[n-1]
+    x_prod[0] = sol.phi[0] - T * sol.w[0]
+    x_prod[n + 1] = 2 * sol.phi[n - 1] - sol.phi[n - 2] + T**2 * sol.a[n - 1]
     # brute force in its own scaling: angles about the corrected readings in encoder s.d., parameters by bound
     data = _window_data(frames, ENCODER_03)
     z = data[0]
@@ -138,7 +139,7 @@ def test_window_equals_brute_force_maximiser(seed, phi0_deg):
     f_prod = _nll_by_hand(x_prod, T, q, data, MEMS_GYRO, SERVO_ACCELEROMETER)[0]
     assert f_prod <= best.fun + 1e-6, (f_prod, best.fun)
     xb = phys(best.x)
-    wb = (xb[2:n + 2] - xb[: n]) / (2 * T)
+    wb = (xb[1:n + 1] - xb[:n]) / T
     sg = MEMS_GYRO.noise_sigma(T)
     assert np.max(np.abs(wb - sol.w)) < 0.05 * sg, (wb - sol.w) / sg
     # the bias is identified only with the scale factor at this constant rate: b + s w agrees

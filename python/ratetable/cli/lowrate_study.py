@@ -3,7 +3,7 @@
 Closed-loop runs (the table FMU, virtual sensors with their long-time terms, the PI rate loop on
 ``gyro_w`` at 1 kHz) hold 1, 0.1, 0.01 and 0.001 deg/s.  After a ramp (0.2 s) and a settle (0.5 s),
 the run's span is cut into non-overlapping averaging windows of each angle (0.001, 0.01, 0.1, 1 deg:
-``L = angle / rate``), at most ``MAX_WINDOWS`` per run; a window longer than the span is not run
+``L = angle / rate``), all of them (2 to 2000 per run); a window longer than the span is not run
 ("-").  The true mean rate of a window is ``(phi[end] - phi[start]) / L`` (the FMU's true angle).
 Estimators of it:
 
@@ -15,7 +15,8 @@ Estimators of it:
 * ``kf``: the trapezoid mean of the Kalman filter's rate, running from the start of the run;
 * ``ks``: the Kalman RTS smoother over the window's frames only: its angle difference over L;
 * ``window``: the windowed maximum likelihood (:func:`ratetable.estimators.window.window_ml`) over the
-  window's frames only: its angle difference over L;
+  window's frames only: its angle difference over L (these two solve once per window: only the first
+  ``PER_WINDOW_SOLVES`` windows of each run);
 * ``ks_run``, ``window_run``: the same two offline estimators over the whole run (from rest), every
   window's mean rate from one solution: the bias known from the whole run, the window's ends from the
   readings on both sides of them.
@@ -25,7 +26,8 @@ The offline ones (``enc_ls``, ``enc_2pt``, ``ks``, ``window``) see only the wind
 run up to the window's end. ``bound``: the Gaussian combination of the encoder's least-squares slope (``sd =
 sigma_e sqrt(12 / (T0^2 n (n^2 - 1)))``, n readings, sigma_e the encoder law's s.d. over the circle) and the
 gyro's mean (``sqrt(N^2 / L + d^2 / 3 + (w sf)^2 / 3)``): ``(1 / sd_enc^2 + 1 / sd_gyro^2)^(-1/2)``. Errors
-are in % of the rate; ``rms_se`` is the Monte Carlo standard error of the RMS (delta method).
+are in % of the rate; ``rms_se`` is the Monte Carlo standard error of the RMS (delta method, the windows'
+correlation in sequence counted: :func:`_rms`).
 ``window_stream``: the streaming windowed ML as the loop runs it
 (:class:`ratetable.estimators.window.WindowRateEstimator`, a solve every 100 periods, the gyro corrected by
 the current estimates between solves), replayed on the run's frames from its start.
@@ -87,10 +89,12 @@ ALLAN_SERIES = ("enc_diff", "gyro", "pm", "kf", "ks_run", "window_run", "window_
 #: on a segment reference).
 POSITION_PI = {"kind": "pi", "mode": "position", "angle_feedback": "enc_phi", "kp": CONTROLLER["kp"],
                "ki": CONTROLLER["ki"], "feedforward": False}
-MAX_WINDOWS = 4
+#: The per-window solvers (``ks``, ``window``) run on the first this many windows of each run; every other
+#: estimator on all the run's non-overlapping windows.
+PER_WINDOW_SOLVES = 4
 T0, RAMP, SETTLE = 1e-3, 0.2, 0.5
 #: Run time after the last window [s]: the whole-run smoothers see readings on both sides of every window's
-#: end (the windowed ML's angle at a span's last sample rests on one gyro reading, 2 T0 sigma_g: README).
+#: end (a whole-run solution at the run's last sample is a filter's, one-sided: ~2x the inside's error; docs/fusion.md §8).
 MARGIN = 0.1
 DPH = math.pi / 180 / 3600  # 1 deg/h [rad/s]
 SPAN_DEFAULT, SPAN_FULL = 2.0, 20.0
@@ -119,8 +123,8 @@ def register(sub) -> None:
 
 
 def _windows(L: float, span: float, n_total: int) -> list[tuple[int, int]]:
-    """Sample index pairs (i0, i1) of the non-overlapping windows of length L in the run's span (the run's
-    last ``MARGIN`` seconds excluded)."""
+    """Sample index pairs (i0, i1) of all the non-overlapping windows of length L in the run's span (the
+    run's last ``MARGIN`` seconds excluded)."""
     i_start = int(round((RAMP + SETTLE) / T0))
     n = int(round(L / T0))
     if n < 1 or L > span + 1e-12:
@@ -128,7 +132,7 @@ def _windows(L: float, span: float, n_total: int) -> list[tuple[int, int]]:
     out = []
     i0 = i_start
     n_end = n_total - int(round(MARGIN / T0))
-    while len(out) < MAX_WINDOWS and i0 + n < n_end:
+    while i0 + n < n_end:
         out.append((i0, i0 + n))
         i0 += n
     return out
@@ -284,7 +288,7 @@ def _one_run(fmu, suite, w: float, seed, span: float, models: dict) -> dict:
     bias: dict = {}
     for ang in ANGLES_DEG:
         L = math.radians(ang) / w
-        for i0, i1 in _windows(L, span, n_total):
+        for j, (i0, i1) in enumerate(_windows(L, span, n_total)):
             Lw = (i1 - i0) * T0
             truth = (phi[i1] - phi[i0]) / Lw
             sl = slice(i0, i1 + 1)
@@ -292,14 +296,16 @@ def _one_run(fmu, suite, w: float, seed, span: float, models: dict) -> dict:
             e = {"enc_ls": np.polyfit(tt, z[sl], 1)[0], "enc_2pt": (z[i1] - z[i0]) / Lw,
                  "gyro": trapezoid(cols["gyro_w"][sl], tt) / Lw, "pm": trapezoid(w_pm[sl], tt) / Lw,
                  "kf": trapezoid(w_kf[sl], tt) / Lw}
-            xs, _ = ks.smooth(frames[sl], w0=w)
-            e["ks"] = (xs[-1, 0] - xs[0, 0]) / Lw
             b_true_mean = float(np.mean(b_true[sl]))
-            b = {"kf": b_kf[i1], "ks": float(np.mean(reading_bias(xs[:, 3]))),
-                 "ks_run": float(np.mean(b_ks_run[sl])), "window_run": b_w_run, "window_stream": b_ws[i1],
+            b = {"kf": b_kf[i1], "ks_run": float(np.mean(b_ks_run[sl])), "window_run": b_w_run,
+                 "window_stream": b_ws[i1],
                  # the switch-on draw held: its error is the wander of the true bias since switch-on
                  "drawn": b_true[0]}
-            if i1 - i0 + 1 >= 3:
+            if j < PER_WINDOW_SOLVES:
+                xs, _ = ks.smooth(frames[sl], w0=w)
+                e["ks"] = (xs[-1, 0] - xs[0, 0]) / Lw
+                b["ks"] = float(np.mean(reading_bias(xs[:, 3])))
+            if j < PER_WINDOW_SOLVES and i1 - i0 + 1 >= 3:
                 sol = wm.solve(frames[sl])
                 e["window"] = (sol.phi[-1] - sol.phi[0]) / Lw
                 b["window"] = float(reading_bias(sol.params[bname]))
@@ -419,16 +425,32 @@ def run(args) -> int:
 
 
 def _rms(e) -> tuple[float, float, int]:
-    """RMS of the errors ``e``, its Monte Carlo standard error (delta method: ``sd(e^2) / sqrt(n) / (2 RMS)``)
-    and ``n``; NaN where there are none (and the standard error with one)."""
+    """RMS of the errors ``e``, its Monte Carlo standard error and ``n``; NaN where there are none (and the
+    standard error with one).
+
+    Standard error by the delta method, ``sd(e^2) sqrt(tau / n) / (2 RMS)``, with the integrated
+    autocorrelation time ``tau = 1 + 2 sum_l rho_l`` of the squared errors in window order (the lags up to
+    the first non-positive ``rho_l``, at most 50): a run's windows are in sequence and not independent
+    (adjacent windows share an end sample; one run's bias error is common to all its windows).
+    """
     import numpy as np
 
     e = np.asarray(e, dtype=float)
     if not e.size:
         return math.nan, math.nan, 0
-    ms = float(np.mean(e**2))
-    se = (float(np.std(e**2, ddof=1)) / math.sqrt(e.size) / (2 * math.sqrt(ms))
-          if e.size > 1 and ms > 0 else math.nan)
+    x = e**2
+    ms = float(np.mean(x))
+    if e.size < 2 or ms <= 0:
+        return math.sqrt(ms), math.nan, int(e.size)
+    xc = x - ms
+    v = float(np.mean(xc**2))
+    tau = 1.0
+    for lag in range(1, min(e.size - 1, 50) + 1):
+        r = float(np.mean(xc[:-lag] * xc[lag:])) / v if v > 0 else 0.0
+        if r <= 0:
+            break
+        tau += 2 * r
+    se = float(np.std(x, ddof=1)) * math.sqrt(tau / e.size) / (2 * math.sqrt(ms))
     return math.sqrt(ms), se, int(e.size)
 
 
@@ -460,7 +482,8 @@ def _print_table(rows, brows, grades) -> None:
     def f(v):
         return "-" if not math.isfinite(v) else f"{v:.3g}"
 
-    print("error of the mean rate over the averaging angle, RMS in % of the rate (windows per cell in brackets)")
+    print("error of the mean rate over the averaging angle, RMS in % of the rate (n: windows per cell; ks and window: "
+          f"the first {PER_WINDOW_SOLVES} of each run)")
     for g in grades:
         print(f"\n{g}, encoder-0.3as, 1 kHz, PI on gyro_w")
         print("| rate deg/s | angle deg | window s | n | " + " | ".join(ESTIMATORS) + " | bound |")

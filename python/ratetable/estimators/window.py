@@ -3,10 +3,22 @@ run-constant error parameters together, under the sensors' own laws, by CasADi +
 
 Unknowns of a window of ``n`` samples ``k = 0 .. n-1`` at period ``T``: the angle at every sample and at
 one ghost sample each side, ``phi[-1 .. n]``, and per gyro its bias ``b`` and scale-factor error ``s``,
-per tangential accelerometer its bias ``c``.  Rate and acceleration at sample k are the central
-differences::
+per tangential accelerometer its bias ``c``.  The rate at sample k is the backward difference (the mean
+rate over the period ending at sample k), the acceleration the central second difference::
 
-    w[k] = (phi[k+1] - phi[k-1]) / (2 T),     a[k] = (phi[k+1] - 2 phi[k] + phi[k-1]) / T^2
+    w[k] = (phi[k] - phi[k-1]) / T,     a[k] = (phi[k+1] - 2 phi[k] + phi[k-1]) / T^2
+
+So every gyro reading ties an angle to its neighbour one sample back and the angles are one chain.  (The
+central difference ``(phi[k+1] - phi[k-1]) / 2T``, before issue 19, tied only every other sample: two
+chains, each with half the gyro's readings, tied to each other only by the encoder, the accelerometer and
+the loose motion term.)  The acceleration stays centred on its sample, where the tangential accelerometer
+samples it (a backward second difference, one period late, cost 12 % at 1 deg/s over 1 ms in
+``ratetable lowrate-study``).  The ghost ``phi[-1]`` is fixed by the first gyro reading and the first
+acceleration, ``phi[n]`` by the last acceleration only (it absorbs the last accelerometer reading and
+motion term): a window's last angle rests on its own encoder reading, the gyro readings before it and the
+accelerations, as a filter's.  The gyro's reading ``y[k]``, a sample of the rate at ``t_k``, is modelled as
+the mean rate over the period before it: half a period of lag, whose error over a span telescopes to
+``T (w(t_b) - w(t_a)) / 2``.
 
 Negative log-likelihood minimised (each term only where the reading is there)::
 
@@ -167,9 +179,10 @@ class WindowModel:
         ref = ca.MX.sym("ref", n + 2)     # phi_ref [rad] at -1 .. n (offsets only enter the encoder term)
         ps = self.phi_scale
         dphi = ps * u
-        w_ref = (ref[2:] - ref[:-2]) / (2 * T)
+        # the rate: backward differences; the acceleration: central ones (module docstring)
+        w_ref = (ref[1:-1] - ref[:-2]) / T
         a_ref = (ref[2:] - 2 * ref[1:-1] + ref[:-2]) / T**2
-        w = w_ref + (dphi[2:] - dphi[:-2]) / (2 * T)
+        w = w_ref + (dphi[1:-1] - dphi[:-2]) / T
         a = a_ref + (dphi[2:] - 2 * dphi[1:-1] + dphi[:-2]) / T**2
         pars, f = [ref], 0
         ng = len(self.gyros)
