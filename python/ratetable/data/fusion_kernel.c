@@ -819,16 +819,19 @@ int rt_one_gated(int which, int n, const rt_tab *tabs, const int8_t *magv, const
 /* ------------------------------------------------------------------ batch ML, all readings valid */
 /* fuse()'s usual chunk in one call: for each row whose n readings are all valid, rt_gate_fast's test and,
  * when they share a point, the ML solve on all of them (as rt_one_gated) and the residuals y - h(w).
- * ok[r] = 1: res (4, N) and resid (N, n) rows filled; 0: the readings do not share a point (the caller
- * gates that row in full).  Returns -1 for too many sensors. */
+ * s = NULL: every scale 1 (fuse() without scales need not build an (N, n) array of ones).
+ * ok[r] = 1: w, lo, hi, ll (N each: the outputs of rt_ml_solve, written straight into fuse()'s result) and
+ * resid (N, n) rows filled; 0: the readings do not share a point (the caller gates that row in full).
+ * Returns -1 for too many sensors. */
 int rt_ml_fuse_valid(int64_t N, int n, const rt_tab *tabs, const int8_t *magv, const double *feat, const void *opts,
-                     const double *a, const double *b, const double *y, const double *s, int8_t *ok, double *res,
-                     double *resid) {
+                     const double *a, const double *b, const double *y, const double *s, int8_t *ok, double *w,
+                     double *lo_out, double *hi_out, double *ll, double *resid) {
     int8_t valid[MAXN];
+    double ones[MAXN];
     if (n > MAXN) return -1;
-    for (int i = 0; i < n; i++) valid[i] = 1;
+    for (int i = 0; i < n; i++) { valid[i] = 1; ones[i] = 1.0; }
     for (int64_t r = 0; r < N; r++) {
-        const double *yr = y + r * n, *sr = s + r * n;
+        const double *yr = y + r * n, *sr = s ? s + r * n : ones;
         int8_t g;
         double lo, hi, out[4];
         rt_gate_fast(1, n, yr, sr, valid, a, b, magv, &g, &lo, &hi);
@@ -836,7 +839,7 @@ int rt_ml_fuse_valid(int64_t N, int n, const rt_tab *tabs, const int8_t *magv, c
         if (!g) continue;
         if (solve_one(n, tabs, magv, feat, (const rt_opts *)opts, yr, sr, valid, lo, hi, out))
             out[0] = out[1] = out[2] = out[3] = NAN;
-        for (int j = 0; j < 4; j++) res[j * N + r] = out[j];
+        w[r] = out[0]; lo_out[r] = out[1]; hi_out[r] = out[2]; ll[r] = out[3];
         double aw = fabs(out[0]);
         for (int i = 0; i < n; i++) resid[r * n + i] = yr[i] - (magv[i] ? aw : out[0]);
     }

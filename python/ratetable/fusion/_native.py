@@ -109,7 +109,7 @@ def load_kernel() -> ctypes.CDLL:
     for fn in (lib.rt_ml_solve, lib.rt_pm_solve, lib.rt_ml_certified):
         fn.argtypes = [ctypes.c_int64, ctypes.c_int, p, p, p, p, p, p, p, p, p, p]
         fn.restype = ctypes.c_int
-    lib.rt_ml_fuse_valid.argtypes = [ctypes.c_int64, ctypes.c_int] + [p] * 11
+    lib.rt_ml_fuse_valid.argtypes = [ctypes.c_int64, ctypes.c_int] + [p] * 14
     lib.rt_ml_fuse_valid.restype = ctypes.c_int
     lib.rt_gate_fast.argtypes = [ctypes.c_int64, ctypes.c_int, p, p, p, p, p, p, p, p, p]
     lib.rt_gate_fast.restype = ctypes.c_int
@@ -212,17 +212,22 @@ class Kernel:
                  hi.ctypes.data, out.ctypes.data)
         return out
 
-    def fuse_valid(self, y, s, res, resid) -> np.ndarray:
+    def fuse_valid(self, y, s, out, resid) -> np.ndarray:
         """ML rows whose readings are all valid: gate fast path, solve and residuals in one call
-        (``rt_ml_fuse_valid``).  Fills ``res`` (4, N) and ``resid`` (N, n), both C-contiguous, where the
-        readings share a point; returns that mask (the other rows need the full gate)."""
+        (``rt_ml_fuse_valid``).  ``s``: the scales, or None (all 1).  Fills ``out`` (four arrays of N:
+        w, lo, hi, loglik) and ``resid`` (N, n), all C-contiguous float, where the readings share a point;
+        returns that mask (the other rows need the full gate)."""
         m = y.shape[0]
         y = np.ascontiguousarray(y, dtype=float)
-        s = np.ascontiguousarray(s, dtype=float)
+        s = None if s is None else np.ascontiguousarray(s, dtype=float)
+        for a in (*out, resid):
+            if not (a.flags.c_contiguous and a.dtype == float and a.shape[0] == m):
+                raise FusionError("fuse_valid needs C-contiguous float outputs of the chunk's length")
         ok = np.empty(m, np.int8)
         load_kernel().rt_ml_fuse_valid(m, self.n, *self._head, ctypes.c_void_p(ctypes.addressof(self._ga)),
-                                       ctypes.c_void_p(ctypes.addressof(self._gb)), y.ctypes.data, s.ctypes.data,
-                                       ok.ctypes.data, res.ctypes.data, resid.ctypes.data)
+                                       ctypes.c_void_p(ctypes.addressof(self._gb)), y.ctypes.data,
+                                       None if s is None else s.ctypes.data, ok.ctypes.data,
+                                       *(a.ctypes.data for a in out), resid.ctypes.data)
         return ok.view(bool)
 
     def certified(self, y, s, used, lo, hi) -> np.ndarray:

@@ -133,7 +133,9 @@ class FusionBlock:
             y = y[:, None]
         if y.ndim != 2 or y.shape[1] != self.n:
             raise FusionError(f"readings must have shape (N, {self.n}) for sensors {self.names}, got {y.shape}")
-        s = self._scales(scales, y.shape)
+        # no scales: the compiled fast path takes s = None (all 1) and the ones are built only for the
+        # chunks that need the full gate (an (N, n) array of ones costs a fresh page per 512 readings)
+        s = None if scales is None and self._fuse_valid is not None else self._scales(scales, y.shape)
         if y.shape[0] <= self.chunk:
             return self._fuse_chunk(y, s)
         # chunks that stay in the CPU cache are several times faster than one big pass; each writes its
@@ -142,15 +144,16 @@ class FusionBlock:
         out = BatchEstimate(np.empty(m), np.empty(m), np.empty(m), np.empty(m), np.empty(y.shape, np.int8),
                             np.empty(y.shape), np.empty(m, np.int8), self.names, self.method, {})
         for i in range(0, m, self.chunk):
-            self._fuse_chunk(y[i:i + self.chunk], s[i:i + self.chunk], out, i)
+            self._fuse_chunk(y[i:i + self.chunk], None if s is None else s[i:i + self.chunk], out, i)
         return out
 
-    def _fuse_chunk(self, y: np.ndarray, s: np.ndarray, out: BatchEstimate | None = None,
+    def _fuse_chunk(self, y: np.ndarray, s: np.ndarray | None, out: BatchEstimate | None = None,
                     at: int = 0) -> BatchEstimate:
-        """Fuse one chunk; into rows ``at:at + len(y)`` of ``out`` when given (then ``out`` is returned)."""
+        """Fuse one chunk; into rows ``at:at + len(y)`` of ``out`` when given (then ``out`` is returned).
+        ``s`` None: every scale 1."""
         m = y.shape[0]
         if self._fuse_valid is None or self._any_degraded or m == 0 or not np.isfinite(y).all():
-            return self._fuse_rows(y, s, out, at)
+            return self._fuse_rows(y, np.ones(y.shape) if s is None else s, out, at)
         # the usual chunk: every reading valid; gate, solve and residuals in one compiled call, the rows
         # whose readings do not share a point through the full gate
         if out is None:
@@ -158,14 +161,13 @@ class FusionBlock:
                                 np.empty(y.shape), np.empty(m, np.int8), self.names, self.method, {})
             at = 0
         rows = slice(at, at + m)
-        res = np.empty((4, m))
-        ok = self._fuse_valid(y, s, res, out.residual[rows])
-        out.w[rows], out.lo[rows], out.hi[rows], out.loglik[rows] = res
+        ok = self._fuse_valid(y, s, (out.w[rows], out.lo[rows], out.hi[rows], out.loglik[rows]),
+                              out.residual[rows])
         out.status[rows] = 0
         out.flags[rows] = self._flags_all_used
         if not ok.all():
             bad = np.flatnonzero(~ok)
-            part = self._fuse_rows(y[bad], s[bad])
+            part = self._fuse_rows(y[bad], np.ones((bad.size, self.n)) if s is None else s[bad])
             idx = bad + at
             for name in ("w", "lo", "hi", "loglik", "status", "residual", "flags"):
                 getattr(out, name)[idx] = getattr(part, name)
