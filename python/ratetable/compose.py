@@ -278,7 +278,7 @@ def _build_estimator(cfg: RunConfig, suite, source):
         options["jerk_psd"] = fu["kalman_jerk_psd"]
     if fu["estimator"] == "window":
         options.update(every=fu["window_every"], accel_psd=fu["window_accel_psd"],
-                       scale_factor=fu["window_scale_factor"])
+                       scale_factor=fu["window_scale_factor"], accel_max=fu["window_accel_max"])
     return make_estimator(fu["estimator"], sensors, T0=suite.T0, w0=float(source.initial_rate), **options)
 
 

@@ -124,6 +124,7 @@ FUSION = {
     "kalman_jerk_psd": 1.0,    # rad^2/s^5: white-jerk PSD of the Kalman estimator's motion model
     "window_every": 100,       # periods per window solve of the window estimator (10 Hz at 1 kHz)
     "window_accel_psd": 1.0,   # rad^2/s^3: rate random-walk PSD of the window estimator's motion model
+    "window_accel_max": None,  # rad/s^2: bound |a| <= a_max of the window estimator's motion model (None: none)
     "window_scale_factor": True,  # the window estimator estimates the gyros' scale-factor errors
 }
 

@@ -213,6 +213,10 @@ SCHEMA: dict[str, dict[str, Key]] = {
                             "current estimates)", lambda v: None if v >= 3 else "must be >= 3"),
         "window_accel_psd": Key("float", U["window_accel_psd"], "rad^2/s^3", "rate random-walk PSD of the "
                                 "window estimator's motion model", _positive),
+        "window_accel_max": Key("float", U["window_accel_max"], "rad/s^2", "bounded-acceleration motion model "
+                                "of the window estimator: the bound on the acceleration's magnitude at every "
+                                "sample (absent: no bound)",
+                                lambda v: None if math.isfinite(v) and v > 0 else "must be finite and > 0"),
         "window_scale_factor": Key("bool", U["window_scale_factor"], "", "the window estimator estimates the "
                                    "gyros' scale-factor errors (false: held at the calibrated value)"),
     },

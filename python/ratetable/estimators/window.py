@@ -28,11 +28,18 @@ Negative log-likelihood minimised (each term only where the reading is there)::
     tangential  (acc_t[k] - kappa a[k] - c)^2 / (2 sigma_t^2)   kappa = M_hat K_hat r / g
     motion      a[k]^2 T / (2 q)                                rate random walk of PSD q [rad^2/s^3]
     arrival     (x0 - m)' I (x0 - m) / 2                        streaming only: the past (below)
+    subject to  |a[k]| <= a_max                                 only with accel_max (bounded acceleration)
 
 and the uniform run-to-run priors as hard bounds, ``|b| <= d / M_hat``, ``|s| <= sf``, ``|c| <= d_t``:
 maximum likelihood under a uniform prior is a bounded problem, not a Gaussian penalty.  The motion term
 makes the rate a random walk (the table's rate wanders slowly under its controller); with it the
 problem is a maximum a posteriori of the trajectory and the maximum likelihood of the parameters.  The
+bounded-acceleration form (issue 19's "bounded acceleration" motion model; ``accel_max``, ``[fusion]
+window_accel_max``) adds hard bounds ``|a[k]| <= a_max`` at every sample ``k = 0 .. n-1`` (on the real
+acceleration: the reference trajectory's plus the solved offsets') as IPOPT inequality constraints,
+beside the random-walk term; a bound the solution does not reach leaves it unchanged (to IPOPT's
+tolerance), and without ``accel_max`` (default) the NLP has no constraints.  The inverse-Hessian ``sd``
+and the streaming arrival cost ignore these inequalities, as they ignore the parameters' bounds.  The
 centripetal accelerometer (``w^2``, useless below ~30 deg/s) is not in the model: its status is
 ``"unavailable"``.  Bias drift within a window is not estimated; between streaming windows the
 parameters' arrival covariance grows by the grades' bias random walk (as the Kalman model's).
@@ -75,6 +82,7 @@ WINDOW_DEFAULTS = {
     "every": 100,          # streaming: periods per window solve (and the window's length)
     "tol": 1.0e-10,        # IPOPT tolerance
     "scale_factor": True,  # estimate each gyro's scale-factor error (False: held at its calibrated value)
+    "accel_max": None,     # a_max [rad/s^2]: hard bound |a[k]| <= a_max on every sample's acceleration (None: none)
 }
 _PER_SAMPLE_OPTIONS = ("method", "gate", "drop_ratio", "record", "r")
 _MIX_PAD = -1.0e3  # log-weight of a padding mixture component
@@ -117,10 +125,15 @@ class WindowModel:
     tol : IPOPT tolerance.
     scale_factor : estimate each gyro's scale-factor error within ``[-sf, sf]`` (False: held at 0; at a
         constant rate it cannot be told from the bias, only the sum ``b + s w`` is identified).
+    accel_max : bounded-acceleration motion model: ``|a[k]| <= a_max`` [rad/s^2] at every sample ``k = 0 ..
+        n-1`` (the real acceleration, reference included), IPOPT inequality constraints beside the rate
+        random-walk term; None (default): no bound, the NLP is the unconstrained one.  The inverse-Hessian
+        ``sd`` and the streaming arrival cost ignore it (as they ignore the parameters' bounds).
     """
 
     def __init__(self, sensors, *, T0: float, r: float | None = None, accel_psd: float = WINDOW_DEFAULTS["accel_psd"],
-                 tol: float = WINDOW_DEFAULTS["tol"], scale_factor: bool = True) -> None:
+                 tol: float = WINDOW_DEFAULTS["tol"], scale_factor: bool = True,
+                 accel_max: float | None = WINDOW_DEFAULTS["accel_max"]) -> None:
         from ratetable.estimators import CentripetalRate, EncoderRate, GyroRate, TangentialRate
 
         if not (math.isfinite(T0) and T0 > 0):
@@ -128,7 +141,12 @@ class WindowModel:
         for k, v in (("accel_psd", accel_psd), ("tol", tol)):
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ConfigError(f"window estimator: {k} must be > 0, got {v!r}")
+        if accel_max is not None and not (isinstance(accel_max, (int, float)) and not isinstance(accel_max, bool)
+                                          and math.isfinite(accel_max) and accel_max > 0):
+            raise ConfigError(f"window estimator: accel_max must be finite and > 0 [rad/s^2] (or none), "
+                              f"got {accel_max!r}")
         self.T0, self.q, self.tol = float(T0), float(accel_psd), float(tol)
+        self.accel_max = None if accel_max is None else float(accel_max)
         self.gyros = [s for s in sensors if isinstance(s, GyroRate)]
         self.encs = [s for s in sensors if isinstance(s, EncoderRate)]
         self.tans = [s for s in sensors if isinstance(s, TangentialRate)]
@@ -223,12 +241,18 @@ class WindowModel:
         p = ca.vertcat(*[ca.vec(q) for q in pars])
         opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": self.tol,
                 "ipopt.max_iter": 200, "expand": EXPAND}
-        solver = ca.nlpsol(f"window{n}", "ipopt", {"x": x, "p": p, "f": f}, opts)
-        # the Hessian of f: IPOPT's own Lagrangian Hessian (lam_f = 1, no constraints), built once with the solver
+        nlp = {"x": x, "p": p, "f": f}
+        if self.accel_max is not None:
+            # bounded acceleration: -1 <= a[k] / a_max <= 1 (the real acceleration, reference included; scaled)
+            nlp["g"] = a / self.accel_max
+        solver = ca.nlpsol(f"window{n}", "ipopt", nlp, opts)
+        # the Hessian of f: IPOPT's own Lagrangian Hessian with lam_f = 1 and lam_g = 0 (the acceleration
+        # constraints are linear in x: they add no curvature; sd ignores them), built once with the solver
         hl = solver.get_function("nlp_hess_l")
+        n_g = n if self.accel_max is not None else 0
 
-        def hess(xv, pv, _hl=hl):
-            H = _hl(xv, pv, 1.0, np.zeros(0))
+        def hess(xv, pv, _hl=hl, _ng=n_g):
+            H = _hl(xv, pv, 1.0, np.zeros(_ng))
             H = H.sparse()
             import scipy.sparse as sp
 
@@ -349,6 +373,7 @@ class WindowModel:
         ubx = -lbx
         ubx[: n + 2] = np.inf
         x0 = np.zeros(n + 2 + np_) if x0 is None else np.clip(x0, lbx, ubx)
+        cons = {} if self.accel_max is None else {"lbg": -np.ones(n), "ubg": np.ones(n)}
         shifts = {0.0}
         if offsets:
             for e in self.encs:
@@ -360,7 +385,7 @@ class WindowModel:
         for sh in sorted(shifts, key=abs):
             xs = x0.copy()
             xs[: n + 2] += sh
-            sol = solver(x0=xs, p=p, lbx=lbx, ubx=ubx)
+            sol = solver(x0=xs, p=p, lbx=lbx, ubx=ubx, **cons)
             if best is None or float(sol["f"]) < float(best[0]["f"]) - 1e-12:
                 best = (sol, solver.stats()["return_status"])
         sol, st = best
@@ -450,7 +475,8 @@ class WindowRateEstimator(StreamingEstimator):
 
     Parameters
     ----------
-    sensors, T0, r, accel_psd, tol : as :class:`WindowModel`.
+    sensors, T0, r, accel_psd, tol, scale_factor, accel_max : as :class:`WindowModel` (the streaming
+        arrival cost, the inverse Hessian of the previous solve, ignores the acceleration bound).
     w0 : known rate at sample 0 [rad/s].
     every : periods per window solve (>= 3; the window is the periods since the last solve).
     """
@@ -466,7 +492,7 @@ class WindowRateEstimator(StreamingEstimator):
         if not (isinstance(every, (int, np.integer)) and not isinstance(every, bool) and every >= 3):
             raise ConfigError(f"window estimator: every must be an integer >= 3 [periods], got {every!r}")
         self.model = WindowModel(sensors, T0=T0, r=r, accel_psd=opt["accel_psd"], tol=opt["tol"],
-                                 scale_factor=opt["scale_factor"])
+                                 scale_factor=opt["scale_factor"], accel_max=opt["accel_max"])
         self.every, self.w0, self.options = int(every), float(w0), opt
         m = self.model
         # arrival growth per window of the parameters (scaled units): bias random walks, as the Kalman model
