@@ -245,6 +245,8 @@ class WindowModel:
         if self.accel_max is not None:
             # bounded acceleration: -1 <= a[k] / a_max <= 1 (the real acceleration, reference included; scaled)
             nlp["g"] = a / self.accel_max
+            # IPOPT relaxes every bound by 1e-8 (relative) by default: the bound is to hold as stated
+            opts["ipopt.bound_relax_factor"] = 0.0
         solver = ca.nlpsol(f"window{n}", "ipopt", nlp, opts)
         # the Hessian of f: IPOPT's own Lagrangian Hessian with lam_f = 1 and lam_g = 0 (the acceleration
         # constraints are linear in x: they add no curvature; sd ignores them), built once with the solver
