@@ -73,6 +73,7 @@ def test_a_loose_bound_leaves_the_streaming_rate_unchanged():
     bnd = WindowRateEstimator(sensors, T0=T, every=10, accel_max=a_max)
     w_bnd = np.array([bnd.update(f).w for f in frames])
     assert bnd.solves == free.solves == 4 and bnd.failed == free.failed == 0
+    assert bnd.stats()["accel_max"] == a_max and free.stats()["accel_max"] is None
     assert np.max(np.abs(w_bnd - w_free)) < 1e-6 * SG, np.max(np.abs(w_bnd - w_free)) / SG
 
 

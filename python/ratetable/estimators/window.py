@@ -664,9 +664,11 @@ class WindowRateEstimator(StreamingEstimator):
         return out
 
     def stats(self) -> dict:
-        """Run statistics for summary.json: samples, solves, parameter estimates and their s.d., solve times."""
+        """Run statistics for summary.json: samples, solves, the acceleration bound [rad/s^2] (None: none),
+        parameter estimates and their s.d., solve times."""
         st = np.array(self.solve_times) if self.solve_times else np.zeros(0)
         return {"estimator": "window", "samples": self.k, "solves": self.solves, "every": self.every,
+                "accel_max": self.model.accel_max,
                 "failed_solves": self.failed, "last_failure": self.notes,
                 "params": {k: float(v) for k, v in zip(self.model.param_names, self.params)},
                 "sd": {k: float(v) for k, v in self.sd.items()},
