@@ -9,7 +9,9 @@
   the accelerations in ``[-a_max, a_max]`` (the angles built forward from them: the bound a box) and the
   parameters in their bounds, by L-BFGS-B from 30 random starts; the product's objective is within
   1e-6 nats of the best start's and its rates within 0.05 gyro noise s.d. of it.
-* ``accel_max`` and ``[fusion] window_accel_max`` refuse non-positive and non-finite values, naming them.
+* ``accel_max`` and ``[fusion] window_accel_max`` refuse non-positive and non-finite values, naming them;
+  the key reaches the estimator the composition root builds, summary.json names it and ``ratetable
+  replay`` reproduces ``w_est`` bit for bit from the run's config.toml.
 """
 
 from __future__ import annotations
@@ -175,3 +177,28 @@ def test_config_key_reaches_the_estimator(table_fmu):
             assert run.estimator.model.accel_max == want
         finally:
             run.source.close()
+
+
+def test_run_with_the_bound_names_it_and_replays(tmp_path, capsys):
+    """``ratetable run`` with ``window_accel_max``: summary.json's ``fusion`` names the bound, and ``ratetable
+    replay`` (which rebuilds the estimator from the run's resolved config.toml) gives ``w_est`` bit for bit."""
+    import json
+
+    from ratetable.cli import main
+    from tests.cli.test_run_fused import CONFIG, only_run_dir
+
+    cfg_file = tmp_path / "c.toml"
+    cfg_file.write_text(CONFIG.format(method="pm").replace('method = "pm"',
+                                                           'estimator = "window"\nwindow_accel_max = 1.0'))
+    out = tmp_path / "runs"
+    assert main(["run", str(cfg_file), "--out", str(out), "--no-progress"]) == 0
+    run_dir = only_run_dir(out)
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["fusion"]["accel_max"] == 1.0 and summary["fusion"]["failed_solves"] == 0
+    import tomllib
+
+    assert tomllib.loads((run_dir / "config.toml").read_text())["fusion"]["window_accel_max"] == 1.0
+    capsys.readouterr()
+    assert main(["replay", str(run_dir), "--out", str(tmp_path / "replay"), "--no-progress"]) == 0
+    printed = capsys.readouterr().out
+    assert "w_est:" in printed and "bit-identical" in printed
