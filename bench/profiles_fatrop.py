@@ -1,0 +1,231 @@
+"""Prototype (issue 20, item 5): one minimum-time problem of the bench's size, stage ordered, IPOPT against fatrop.
+
+The current problem (:class:`ratetable.profiles.ocp.ShootingProblem`) orders its variables by kind (all
+states, then all voltages, then the horizon ``T``), so ``T`` couples every stage.  fatrop (CasADi's
+``nlpsol(..., "fatrop")``) factorises the KKT system by a Riccati recursion over the stages and needs the
+problem stage by stage: here stage ``k`` has the state ``s_k = [phi, w, i, v, T, w_{k-1}, w_{k-2}, a_{k-1}]``
+(scaled as in ``ocp.py``; ``v_k`` is a state because the first-order hold couples ``v_k`` and ``v_{k+1}``;
+``T`` is a state with ``T_{k+1} = T_k``; the three lags carry what the CSV's finite-difference jerks need
+from earlier nodes) and the control ``u_k = v_{k+1}``.  Its constraints are ordered per stage: the gap
+``s_{k+1} - F(s_k, u_k)``, then the stage's path constraints (the same families, bounds and scaling as
+``ocp.py``; the lags are pinned at stage 0).  The interval and node functions are ``ocp.py``'s.
+
+The same request (the bench's limits, a warm-free cold start from the same guess) is solved three ways in
+one process: the current code (``ShootingProblem.solve``, its compiled solver when cached), the stage-ordered
+problem with IPOPT and with fatrop (both in CasADi's virtual machine, so their evaluation cost is alike
+and the difference is the solver's own work).  Printed: iterations, time per iteration, total, the solvers'
+own time (total minus the NLP function evaluations), objective, and the largest differences of ``T``
+(relative), ``w_ref`` and ``v_ff`` (relative to their maxima) against the current code.
+
+Usage: ``python bench/profiles_fatrop.py [--w1 210] [--repeat 2]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import casadi as ca
+import numpy as np
+
+from ratetable.profiles import Limits, SymbolicPlant
+from ratetable.profiles import generate as gen
+from ratetable.profiles.limits import LIMIT_NAMES
+from ratetable.profiles.ocp import IPOPT_OPTIONS, _interval_function, _node_function, get_problem
+from ratetable.units import DEG
+from _figures import figure  # noqa: E402  (bench/ is sys.path[0])
+
+A_MAX, J_MAX = 1200 * DEG, 20000 * DEG  # the limits of bench/profiles.py
+NS = 8  # stage state: phi, w, i, v, T, w_{k-1}, w_{k-2}, a_{k-1} (scaled)
+
+
+def request(plant, limits, w0, w1):
+    """The inputs ``generate.min_time`` hands to ``ShootingProblem.solve`` for ``w0 -> w1`` (cold start)."""
+    bb, _ = gen.feasible_scurve(plant, limits, w0, w1, 0.0)
+    T_lb, binding = gen.time_lower_bound(plant, limits, w0, w1)
+    op, _sm = gen._ocp_model(plant, limits, bb.w)
+    N, n_sub = gen._grid(op, bb.duration, None, gen._stiffness(op, gen._guess(op, bb, limits), limits,
+                                                                "current" in binding))
+    x0, _ = gen._start_state(op, 0.0, w0)
+    A_g = gen.GUESS_INSIDE * float(np.max(np.abs(bb.a)))
+    J_g = gen.GUESS_INSIDE * limits.j_max
+    T_g = gen.scurve_time(w1 - w0, A_g, J_g)
+    guess = {**gen._guess(op, gen.scurve(w0, w1, A_g, J_g, t=np.linspace(0, T_g, N + 1)), limits), "T": T_g}
+    sc = gen._scales(bb, limits, bb.duration, w0, w1)
+    return op, limits, N, n_sub, x0, guess, sc
+
+
+class StageProblem:
+    """The min-time NLP of ``ocp.py``, stage ordered (see the module docstring)."""
+
+    def __init__(self, plant, N, n_sub, families):
+        self.N, self.families = N, families
+        F = _interval_function(plant, n_sub)
+        node = _node_function(plant)
+        x0 = ca.MX.sym("x0", 3)
+        term = ca.MX.sym("term", 3)
+        lim = ca.MX.sym("lim", len(LIMIT_NAMES))
+        sc = ca.MX.sym("sc", 6)
+        p = ca.vertcat(x0, ca.MX.sym("j0"), term, lim, sc)  # the layout of ocp.py's parameters (min_time)
+        a_sc = sc[1] / sc[4]
+        S = [ca.MX.sym(f"s{k}", NS) for k in range(N + 1)]
+        U = [ca.MX.sym(f"u{k}") for k in range(N)]
+        w, g, lbg, ubg, eq = [], [], [], [], []
+        obj = 0
+
+        def add(e, lo, hi):
+            e = ca.vec(e)
+            n = e.shape[0]
+            g.append(e)
+            lbg.append(np.full(n, lo))
+            ubg.append(np.full(n, hi))
+            eq.extend([lo == hi] * n)
+
+        def unscale(s):
+            return ca.diag(sc[:3]) @ s[:3], sc[3] * s[3], s[4] * sc[4]
+
+        self.lbx_parts, self.ubx_parts = [], []
+        for k in range(N + 1):
+            s = S[k]
+            w.append(s)
+            lo = np.full(NS, -np.inf)
+            lo[4] = 1e-3  # the horizon's lower bound of ocp.py
+            self.lbx_parts.append(lo)
+            self.ubx_parts.append(np.full(NS, np.inf))
+            X, V, T = unscale(s)
+            h = T / N
+            A, Jk = node(X, V)
+            if k < N:
+                w.append(U[k])
+                self.lbx_parts.append([-np.inf])
+                self.ubx_parts.append([np.inf])
+                Xn, J2, sub = F(X, V, sc[3] * U[k], h)
+                nxt = ca.vertcat(ca.diag(1 / sc[:3]) @ Xn, U[k], s[4], s[1], s[5], A / a_sc)
+                add(S[k + 1] - nxt, 0.0, 0.0)  # the gap, first
+                obj = obj + 1e-6 * J2 / (sc[5] ** 2 * sc[4])
+            else:
+                sub = ca.MX(3, 0)
+            if k == 0:
+                add(s[:3] - x0 / sc[:3], 0.0, 0.0)
+                add(s[5:8] - ca.vertcat(s[1], s[1], A / a_sc), 0.0, 0.0)  # the lags pinned
+            if k == N:
+                add((X[1] - term[0]) / sc[1], 0.0, 0.0)
+                add((A - term[1]) / a_sc, 0.0, 0.0)
+                obj = obj + s[4]
+            # the CSV's finite-difference jerks ending at this node
+            j_csv = []
+            if k >= 1:
+                j_csv.append((A - s[7] * a_sc) / h)
+            if k >= 2:
+                j_csv.append(((s[1] - s[5]) - (s[5] - s[6])) * sc[1] / h**2)
+            fam = {"voltage": V, "current": ca.vertcat(X[2], sub[0, :].T), "acceleration": ca.vertcat(A, sub[1, :].T),
+                   "jerk": ca.vertcat(Jk, sub[2, :].T, *j_csv), "rate": X[1]}
+            for name in families:
+                add(fam[name] / lim[LIMIT_NAMES.index(name)], -1.0, 1.0)
+        self.nlp = {"x": ca.vertcat(*w), "p": p, "f": obj, "g": ca.vertcat(*g)}
+        self.lbg, self.ubg, self.equality = np.concatenate(lbg), np.concatenate(ubg), eq
+        self.lbx, self.ubx = np.concatenate(self.lbx_parts), np.concatenate(self.ubx_parts)
+
+    def pack(self, Xs, Vs, Ts, a_s):
+        """Decision vector from scaled states (3, N+1), voltages (N+1,), horizon and scaled accelerations."""
+        parts = []
+        for k in range(self.N + 1):
+            wp1 = Xs[1, max(k - 1, 0)]
+            wp2 = Xs[1, max(k - 2, 0)]
+            ap = a_s[max(k - 1, 0)]
+            parts.append([*Xs[:, k], Vs[k], Ts, wp1, wp2, ap])
+            if k < self.N:
+                parts.append([Vs[k + 1]])
+        return np.concatenate(parts)
+
+    def unpack(self, wv):
+        wv = np.asarray(wv).ravel()
+        idx = np.arange(self.N + 1) * (NS + 1)
+        st = np.stack([wv[i:i + NS] for i in idx], axis=1)
+        return st[:3], st[3], st[4, -1]
+
+    def solver(self, name, opts):
+        if name == "fatrop":
+            opts = {"structure_detection": "auto", "equality": self.equality, **opts}
+        return ca.nlpsol("stage_" + name, name, self.nlp, opts)
+
+
+def eval_seconds(stats):
+    return sum(v for k, v in stats.items() if k.startswith("t_wall_nlp_"))
+
+
+def run(w1_deg, repeat):
+    plant = SymbolicPlant.from_model()
+    limits = Limits.from_plant(plant, a_max=A_MAX, j_max=J_MAX)
+    op, lim, N, n_sub, x0, guess, sc = request(plant, limits, 0.0, w1_deg * DEG)
+    print(f"0 -> {w1_deg} deg/s: N = {N}, {n_sub} substeps; load {os.getloadavg()}")
+    prob = get_problem(op, "min_time", N, n_sub, lim)
+    term = (w1_deg * DEG, 0.0, 0.0)
+    ref = None
+    for _ in range(repeat):
+        ref = prob.solve(op, lim, x0, 0.0, term, sc, guess=guess, warm=False)
+    print(f"current code ({ref.solver}): {ref.status}, {ref.iterations} iterations, {ref.solve_time:.3f} s "
+          f"({1e3 * ref.solve_time / ref.iterations:.1f} ms/iteration), T = {ref.T!r}")
+    t0 = time.perf_counter()
+    sp = StageProblem(op, N, n_sub, prob.families)
+    print(f"stage-ordered NLP: {sp.nlp['x'].shape[0]} variables, {sp.lbg.size} constraints, "
+          f"built in {time.perf_counter() - t0:.2f} s")
+    limv = np.where(np.isfinite(lim.values()), lim.values(), 1.0)
+    pv = np.concatenate([x0, [0.0], term, limv, sc])
+    a_guess = np.asarray(_node_function(op).map(N + 1)(guess["x"], guess["v"].reshape(1, -1))[0]).ravel()
+    w0 = sp.pack(guess["x"] / sc[:3, None], guess["v"] / sc[3], guess["T"] / sc[4], a_guess / (sc[1] / sc[4]))
+    out = {}
+    common = {"print_time": False}
+    ipopt_opts = {**common, **{k: v for k, v in IPOPT_OPTIONS.items() if k.startswith("ipopt.")},
+                  "ipopt.mu_init": 1e-4, "ipopt.warm_start_init_point": "yes",
+                  "ipopt.warm_start_bound_push": 1e-6, "ipopt.warm_start_mult_bound_push": 1e-6}
+    fatrop_opts = {**common, "fatrop.print_level": 0, "fatrop.tol": 1e-8, "fatrop.max_iter": 500,
+                   "fatrop.mu_init": 1e-4}
+    for name, opts in (("ipopt", ipopt_opts), ("fatrop", fatrop_opts)):
+        t0 = time.perf_counter()
+        try:
+            S = sp.solver(name, opts)
+        except RuntimeError as e:  # an option fatrop's build does not know: say which and go on without it
+            print(f"{name}: solver not built: {e}")
+            continue
+        t_build = time.perf_counter() - t0
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            sol = S(x0=w0, p=pv, lbx=sp.lbx, ubx=sp.ubx, lbg=sp.lbg, ubg=sp.ubg)
+            dt = time.perf_counter() - t0
+        st = S.stats()
+        it = int(st.get("iter_count", -1))
+        Xs, Vs, Ts = sp.unpack(sol["x"])
+        T = Ts * sc[4]
+        w_ref, v_ff = Xs[1] * sc[1], Vs * sc[3]
+        dT = abs(T - ref.T) / ref.T
+        dw = np.max(np.abs(w_ref - ref.x[1])) / np.max(np.abs(ref.x[1]))
+        dv = np.max(np.abs(v_ff - ref.v)) / np.max(np.abs(ref.v))
+        ev = eval_seconds(st)
+        out[name] = dict(ok=bool(st.get("success")), it=it, t=dt, ev=ev, dT=dT, dw=dw, dv=dv)
+        print(f"{name:6s}: {st.get('return_status')}, {it} iterations, {dt:.3f} s ({1e3 * dt / max(it, 1):.1f} ms/"
+              f"iteration; evaluations {ev:.3f} s, the solver's own {dt - ev:.3f} s), objective "
+              f"{float(sol['f']):.10g}, T = {T!r}; against the current code: T {dT:.2e} relative, w_ref "
+              f"{dw:.2e}, v_ff {dv:.2e} of their maxima; solver built in {t_build:.1f} s; load {os.getloadavg()[0]:.2f}")
+    return ref, out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--w1", type=float, default=210.0, help="target rate [deg/s] (default 210)")
+    ap.add_argument("--repeat", type=int, default=2, help="solves per solver; the last is reported")
+    args = ap.parse_args(argv)
+    ref, out = run(args.w1, args.repeat)
+    if "ipopt" in out and "fatrop" in out:
+        i, f = out["ipopt"], out["fatrop"]
+        figure("profiles_fatrop min-time: fatrop / IPOPT wall, stage-ordered NLP", round(f["t"] / i["t"], 3), "",
+               note=f"{f['it']} vs {i['it']} iterations; solver's own {f['t'] - f['ev']:.3f} vs "
+                    f"{i['t'] - i['ev']:.3f} s; converged {f['ok']}/{i['ok']}")
+        figure("profiles_fatrop min-time: fatrop T against the current code", f"{f['dT']:.2e}", "relative",
+               target="<= 1e-6", met=bool(f["ok"] and f["dT"] <= 1e-6))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
