@@ -72,7 +72,6 @@ class StageProblem:
         S = [ca.MX.sym(f"s{k}", NS) for k in range(N + 1)]
         U = [ca.MX.sym(f"u{k}") for k in range(N)]
         w, g, lbg, ubg, eq = [], [], [], [], []
-        obj = 0
 
         def add(e, lo, hi):
             e = ca.vec(e)
@@ -82,10 +81,17 @@ class StageProblem:
             ubg.append(np.full(n, hi))
             eq.extend([lo == hi] * n)
 
-        def unscale(s):
-            return ca.diag(sc[:3]) @ s[:3], sc[3] * s[3], s[4] * sc[4]
-
+        # the interval and node functions mapped over the stages (one call each, as in ocp.py); their
+        # columns are sliced into the stage-ordered constraints below
+        Sm, Um = ca.horzcat(*S), ca.horzcat(*U)
+        Xm = ca.diag(sc[:3]) @ Sm[:3, :]
+        Vm = sc[3] * Sm[3, :]
+        Tm = Sm[4, :] * sc[4]
+        Xn_all, J2_all, sub_all = F.map(N, "serial")(Xm[:, :-1], Vm[:, :-1], sc[3] * Um, Tm[:, :-1] / N)
+        A_all, J_all = node.map(N + 1, "serial")(Xm, Vm)
+        obj = ca.sum2(J2_all * 1e-6 / (sc[5] ** 2 * sc[4])) + Sm[4, N]
         self.lbx_parts, self.ubx_parts = [], []
+        ns = n_sub - 1
         for k in range(N + 1):
             s = S[k]
             w.append(s)
@@ -93,17 +99,16 @@ class StageProblem:
             lo[4] = 1e-3  # the horizon's lower bound of ocp.py
             self.lbx_parts.append(lo)
             self.ubx_parts.append(np.full(NS, np.inf))
-            X, V, T = unscale(s)
-            h = T / N
-            A, Jk = node(X, V)
+            X, V = Xm[:, k], Vm[k]
+            h = Tm[k] / N
+            A, Jk = A_all[k], J_all[k]
             if k < N:
                 w.append(U[k])
                 self.lbx_parts.append([-np.inf])
                 self.ubx_parts.append([np.inf])
-                Xn, J2, sub = F(X, V, sc[3] * U[k], h)
-                nxt = ca.vertcat(ca.diag(1 / sc[:3]) @ Xn, U[k], s[4], s[1], s[5], A / a_sc)
+                nxt = ca.vertcat(ca.diag(1 / sc[:3]) @ Xn_all[:, k], U[k], s[4], s[1], s[5], A / a_sc)
                 add(S[k + 1] - nxt, 0.0, 0.0)  # the gap, first
-                obj = obj + 1e-6 * J2 / (sc[5] ** 2 * sc[4])
+                sub = sub_all[:, k * ns:(k + 1) * ns]
             else:
                 sub = ca.MX(3, 0)
             if k == 0:
@@ -112,7 +117,6 @@ class StageProblem:
             if k == N:
                 add((X[1] - term[0]) / sc[1], 0.0, 0.0)
                 add((A - term[1]) / a_sc, 0.0, 0.0)
-                obj = obj + s[4]
             # the CSV's finite-difference jerks ending at this node
             j_csv = []
             if k >= 1:
@@ -155,7 +159,7 @@ def eval_seconds(stats):
     return sum(v for k, v in stats.items() if k.startswith("t_wall_nlp_"))
 
 
-def run(w1_deg, repeat):
+def run(w1_deg, repeat, jit=False):
     plant = SymbolicPlant.from_model()
     limits = Limits.from_plant(plant, a_max=A_MAX, j_max=J_MAX)
     op, lim, N, n_sub, x0, guess, sc = request(plant, limits, 0.0, w1_deg * DEG)
@@ -177,6 +181,8 @@ def run(w1_deg, repeat):
     w0 = sp.pack(guess["x"] / sc[:3, None], guess["v"] / sc[3], guess["T"] / sc[4], a_guess / (sc[1] / sc[4]))
     out = {}
     common = {"print_time": False}
+    if jit:
+        common.update({"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O1"], "verbose": False}})
     ipopt_opts = {**common, **{k: v for k, v in IPOPT_OPTIONS.items() if k.startswith("ipopt.")},
                   "ipopt.mu_init": 1e-4, "ipopt.warm_start_init_point": "yes",
                   "ipopt.warm_start_bound_push": 1e-6, "ipopt.warm_start_mult_bound_push": 1e-6}
@@ -214,9 +220,11 @@ def run(w1_deg, repeat):
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--w1", type=float, default=210.0, help="target rate [deg/s] (default 210)")
+    ap.add_argument("--jit", action="store_true",
+                    help="compile the stage-ordered NLP's functions (CasADi jit, gcc -O1; minutes) instead of the VM")
     ap.add_argument("--repeat", type=int, default=2, help="solves per solver; the last is reported")
     args = ap.parse_args(argv)
-    ref, out = run(args.w1, args.repeat)
+    ref, out = run(args.w1, args.repeat, args.jit)
     if "ipopt" in out and "fatrop" in out:
         i, f = out["ipopt"], out["fatrop"]
         figure("profiles_fatrop min-time: fatrop / IPOPT wall, stage-ordered NLP", round(f["t"] / i["t"], 3), "",
