@@ -159,7 +159,7 @@ def eval_seconds(stats):
     return sum(v for k, v in stats.items() if k.startswith("t_wall_nlp_"))
 
 
-def run(w1_deg, repeat, jit=False):
+def run(w1_deg, repeat, jit=False, acceptable_iter=15, fatrop_tol=1e-8, solvers=("ipopt", "fatrop")):
     plant = SymbolicPlant.from_model()
     limits = Limits.from_plant(plant, a_max=A_MAX, j_max=J_MAX)
     op, lim, N, n_sub, x0, guess, sc = request(plant, limits, 0.0, w1_deg * DEG)
@@ -169,8 +169,10 @@ def run(w1_deg, repeat, jit=False):
     ref = None
     for _ in range(repeat):
         ref = prob.solve(op, lim, x0, 0.0, term, sc, guess=guess, warm=False)
+    ref_ev = eval_seconds(prob.solver.current().stats())
     print(f"current code ({ref.solver}): {ref.status}, {ref.iterations} iterations, {ref.solve_time:.3f} s "
-          f"({1e3 * ref.solve_time / ref.iterations:.1f} ms/iteration), T = {ref.T!r}")
+          f"({1e3 * ref.solve_time / ref.iterations:.1f} ms/iteration; evaluations {ref_ev:.3f} s, IPOPT's own "
+          f"{ref.solve_time - ref_ev:.3f} s), T = {ref.T!r}")
     t0 = time.perf_counter()
     sp = StageProblem(op, N, n_sub, prob.families)
     print(f"stage-ordered NLP: {sp.nlp['x'].shape[0]} variables, {sp.lbg.size} constraints, "
@@ -186,9 +188,12 @@ def run(w1_deg, repeat, jit=False):
     ipopt_opts = {**common, **{k: v for k, v in IPOPT_OPTIONS.items() if k.startswith("ipopt.")},
                   "ipopt.mu_init": 1e-4, "ipopt.warm_start_init_point": "yes",
                   "ipopt.warm_start_bound_push": 1e-6, "ipopt.warm_start_mult_bound_push": 1e-6}
-    fatrop_opts = {**common, "fatrop.print_level": 0, "fatrop.tol": 1e-8, "fatrop.max_iter": 500,
-                   "fatrop.mu_init": 1e-4}
+    fatrop_opts = {**common, "fatrop.print_level": 0, "fatrop.tol": fatrop_tol, "fatrop.max_iter": 500,
+                   "fatrop.mu_init": 1e-4,
+                   "fatrop.acceptable_iter": acceptable_iter}
     for name, opts in (("ipopt", ipopt_opts), ("fatrop", fatrop_opts)):
+        if name not in solvers:
+            continue
         t0 = time.perf_counter()
         try:
             S = sp.solver(name, opts)
@@ -222,9 +227,14 @@ def main(argv=None) -> int:
     ap.add_argument("--w1", type=float, default=210.0, help="target rate [deg/s] (default 210)")
     ap.add_argument("--jit", action="store_true",
                     help="compile the stage-ordered NLP's functions (CasADi jit, gcc -O1; minutes) instead of the VM")
+    ap.add_argument("--acceptable-iter", type=int, default=15,
+                    help="fatrop's acceptable_iter (default 15, fatrop's own; large: only its tol stops it)")
+    ap.add_argument("--fatrop-tol", type=float, default=1e-8, help="fatrop's tol (default 1e-8, IPOPT's here)")
+    ap.add_argument("--solvers", default="ipopt,fatrop", help="which to run on the stage-ordered NLP (default both)")
     ap.add_argument("--repeat", type=int, default=2, help="solves per solver; the last is reported")
     args = ap.parse_args(argv)
-    ref, out = run(args.w1, args.repeat, args.jit)
+    ref, out = run(args.w1, args.repeat, args.jit, args.acceptable_iter, args.fatrop_tol,
+                   tuple(args.solvers.split(",")))
     if "ipopt" in out and "fatrop" in out:
         i, f = out["ipopt"], out["fatrop"]
         figure("profiles_fatrop min-time: fatrop / IPOPT wall, stage-ordered NLP", round(f["t"] / i["t"], 3), "",
