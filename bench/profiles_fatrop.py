@@ -69,67 +69,56 @@ class StageProblem:
         sc = ca.MX.sym("sc", 6)
         p = ca.vertcat(x0, ca.MX.sym("j0"), term, lim, sc)  # the layout of ocp.py's parameters (min_time)
         a_sc = sc[1] / sc[4]
-        S = [ca.MX.sym(f"s{k}", NS) for k in range(N + 1)]
-        U = [ca.MX.sym(f"u{k}") for k in range(N)]
-        w, g, lbg, ubg, eq = [], [], [], [], []
-
-        def add(e, lo, hi):
-            e = ca.vec(e)
-            n = e.shape[0]
-            g.append(e)
-            lbg.append(np.full(n, lo))
-            ubg.append(np.full(n, hi))
-            eq.extend([lo == hi] * n)
-
-        # the interval and node functions mapped over the stages (one call each, as in ocp.py); their
-        # columns are sliced into the stage-ordered constraints below
-        Sm, Um = ca.horzcat(*S), ca.horzcat(*U)
+        # one symbol, stage by stage [s_0, u_0, s_1, u_1, ..., s_N]; the states and controls are two index
+        # selections of it, so the graph (and its C code) stays as small as ocp.py's
+        nw = (N + 1) * NS + N
+        w = ca.MX.sym("w", nw)
+        base = np.arange(N + 1) * (NS + 1)
+        Sm = ca.reshape(w[(base[None, :] + np.arange(NS)[:, None]).ravel(order="F").tolist()], NS, N + 1)
+        Um = ca.reshape(w[(base[:-1] + NS).tolist()], 1, N)
         Xm = ca.diag(sc[:3]) @ Sm[:3, :]
         Vm = sc[3] * Sm[3, :]
         Tm = Sm[4, :] * sc[4]
-        Xn_all, J2_all, sub_all = F.map(N, "serial")(Xm[:, :-1], Vm[:, :-1], sc[3] * Um, Tm[:, :-1] / N)
-        A_all, J_all = node.map(N + 1, "serial")(Xm, Vm)
-        obj = ca.sum2(J2_all * 1e-6 / (sc[5] ** 2 * sc[4])) + Sm[4, N]
-        self.lbx_parts, self.ubx_parts = [], []
+        h = Tm / N
+        Xn, J2, sub = F.map(N, "serial")(Xm[:, :-1], Vm[:, :-1], sc[3] * Um, h[:, :-1])
+        A, Jk = node.map(N + 1, "serial")(Xm, Vm)
         ns = n_sub - 1
-        for k in range(N + 1):
-            s = S[k]
-            w.append(s)
-            lo = np.full(NS, -np.inf)
-            lo[4] = 1e-3  # the horizon's lower bound of ocp.py
-            self.lbx_parts.append(lo)
-            self.ubx_parts.append(np.full(NS, np.inf))
-            X, V = Xm[:, k], Vm[k]
-            h = Tm[k] / N
-            A, Jk = A_all[k], J_all[k]
-            if k < N:
-                w.append(U[k])
-                self.lbx_parts.append([-np.inf])
-                self.ubx_parts.append([np.inf])
-                nxt = ca.vertcat(ca.diag(1 / sc[:3]) @ Xn_all[:, k], U[k], s[4], s[1], s[5], A / a_sc)
-                add(S[k + 1] - nxt, 0.0, 0.0)  # the gap, first
-                sub = sub_all[:, k * ns:(k + 1) * ns]
-            else:
-                sub = ca.MX(3, 0)
-            if k == 0:
-                add(s[:3] - x0 / sc[:3], 0.0, 0.0)
-                add(s[5:8] - ca.vertcat(s[1], s[1], A / a_sc), 0.0, 0.0)  # the lags pinned
-            if k == N:
-                add((X[1] - term[0]) / sc[1], 0.0, 0.0)
-                add((A - term[1]) / a_sc, 0.0, 0.0)
-            # the CSV's finite-difference jerks ending at this node
-            j_csv = []
-            if k >= 1:
-                j_csv.append((A - s[7] * a_sc) / h)
-            if k >= 2:
-                j_csv.append(((s[1] - s[5]) - (s[5] - s[6])) * sc[1] / h**2)
-            fam = {"voltage": V, "current": ca.vertcat(X[2], sub[0, :].T), "acceleration": ca.vertcat(A, sub[1, :].T),
-                   "jerk": ca.vertcat(Jk, sub[2, :].T, *j_csv), "rate": X[1]}
-            for name in families:
-                add(fam[name] / lim[LIMIT_NAMES.index(name)], -1.0, 1.0)
-        self.nlp = {"x": ca.vertcat(*w), "p": p, "f": obj, "g": ca.vertcat(*g)}
-        self.lbg, self.ubg, self.equality = np.concatenate(lbg), np.concatenate(ubg), eq
-        self.lbx, self.ubx = np.concatenate(self.lbx_parts), np.concatenate(self.ubx_parts)
+        k_sub = np.repeat(np.arange(N), ns)
+        nodes = np.arange(N + 1)
+        pieces = []  # (expression (n, 1), stage per entry, block per entry, lo, hi)
+
+        def add(e, stage, block, lo, hi):
+            e = ca.vec(e)
+            stage = np.broadcast_to(np.asarray(stage), (e.shape[0],))
+            pieces.append((e, stage, np.full(e.shape[0], block), lo, hi))
+
+        nxt = ca.vertcat(ca.diag(1 / sc[:3]) @ Xn, Um, Sm[4, :-1], Sm[1, :-1], Sm[5, :-1], A[:, :-1] / a_sc)
+        add(Sm[:, 1:] - nxt, np.repeat(np.arange(N), NS), 0, 0.0, 0.0)  # the gaps, first in their stage
+        add(Sm[:3, 0] - x0 / sc[:3], 0, 1, 0.0, 0.0)
+        add(Sm[5:8, 0] - ca.vertcat(Sm[1, 0], Sm[1, 0], A[0] / a_sc), 0, 1, 0.0, 0.0)  # the lags pinned
+        add((Xm[1, N] - term[0]) / sc[1], N, 1, 0.0, 0.0)
+        add((A[N] - term[1]) / a_sc, N, 1, 0.0, 0.0)
+        # the CSV's finite-difference jerks ending at each node
+        j_csv = ((A[1:] - Sm[7, 1:] * a_sc) / h[1:], nodes[1:])
+        j_csv2 = (((Sm[1, 2:] - Sm[5, 2:]) - (Sm[5, 2:] - Sm[6, 2:])) * sc[1] / h[2:] ** 2, nodes[2:])
+        fam = {"voltage": [(Vm, nodes)], "current": [(Xm[2, :], nodes), (sub[0, :], k_sub)],
+               "acceleration": [(A, nodes), (sub[1, :], k_sub)],
+               "jerk": [(Jk, nodes), (sub[2, :], k_sub), j_csv, j_csv2], "rate": [(Xm[1, :], nodes)]}
+        for name in families:
+            for e, st in fam[name]:
+                if e.numel():
+                    add(e / lim[LIMIT_NAMES.index(name)], st, 2, -1.0, 1.0)
+        g = ca.vertcat(*(q[0] for q in pieces))
+        stage = np.concatenate([q[1] for q in pieces])
+        block = np.concatenate([q[2] for q in pieces])
+        order = np.lexsort((np.arange(stage.size), block, stage))  # by stage, then gap / ends / path
+        lo = np.concatenate([np.full(q[0].shape[0], q[3]) for q in pieces])[order]
+        hi = np.concatenate([np.full(q[0].shape[0], q[4]) for q in pieces])[order]
+        obj = ca.sum2(J2) * 1e-6 / (sc[5] ** 2 * sc[4]) + Sm[4, N]
+        self.nlp = {"x": w, "p": p, "f": obj, "g": g[order.tolist()]}
+        self.lbg, self.ubg, self.equality = lo, hi, [bool(x) for x in lo == hi]
+        self.lbx, self.ubx = np.full(nw, -np.inf), np.full(nw, np.inf)
+        self.lbx[base + 4] = 1e-3  # the horizon's lower bound of ocp.py
 
     def pack(self, Xs, Vs, Ts, a_s):
         """Decision vector from scaled states (3, N+1), voltages (N+1,), horizon and scaled accelerations."""
