@@ -12,8 +12,8 @@ from earlier nodes) and the control ``u_k = v_{k+1}``.  Its constraints are orde
 
 The same request (the bench's limits, a warm-free cold start from the same guess) is solved three ways in
 one process: the current code (``ShootingProblem.solve``, its compiled solver when cached), the stage-ordered
-problem with IPOPT and with fatrop (both in CasADi's virtual machine, so their evaluation cost is alike
-and the difference is the solver's own work).  Printed: iterations, time per iteration, total, the solvers'
+problem with IPOPT and with fatrop (both in CasADi's virtual machine, or with ``--jit`` both compiled by
+CasADi's jit, gcc -O1, 30-40 s each).  Printed: iterations, time per iteration, total, the solvers'
 own time (total minus the NLP function evaluations), objective, and the largest differences of ``T``
 (relative), ``w_ref`` and ``v_ff`` (relative to their maxima) against the current code.
 
