@@ -125,3 +125,37 @@ def test_bias_estimates_within_their_bounds(study):
         if int(r["windows"]):
             assert math.isclose(float(r["prior_dph"]), d / math.sqrt(3), rel_tol=1e-9)
             assert 0 < float(r["bound_dph"]) <= float(r["prior_dph"])
+
+
+def test_rates_and_span_choose_the_runs_and_the_windows(table_fmu, tmp_path):
+    """``--rates`` holds only the given rates and ``--span`` sets the analysed span: at 0.01 deg/s over a
+    0.5 s span the 0.001 deg (0.1 s) windows are the span's 5 non-overlapping ones, the 0.01 deg (1 s)
+    windows longer than the span are not run (0 windows, NaN), and only that rate is in the tables."""
+    out = tmp_path / "short"
+    assert main(["lowrate-study", "--grades", "tactical-fog", "--rates", "0.01", "--span", "0.5", "--runs", "1",
+                 "--out", str(out), "--fmu", str(table_fmu), "--no-progress"]) == 0
+    rows = list(csv.DictReader(open(out / "study.csv")))
+    assert {float(r["rate_dps"]) for r in rows} == {0.01}
+    assert len(rows) == 4 * 14
+    by = {(float(r["angle_deg"]), r["estimator"]): r for r in rows}
+    assert int(by[(0.001, "enc_2pt")]["windows"]) == 5
+    assert int(by[(0.001, "window_run")]["windows"]) == 5
+    assert int(by[(0.01, "enc_2pt")]["windows"]) == 0 and math.isnan(float(by[(0.01, "enc_2pt")]["rms_pct"]))
+    assert {float(r["rate_dps"]) for r in csv.DictReader(open(out / "allan.csv"))} == {0.01}
+    assert (out / "study.png").stat().st_size > 0
+
+
+@pytest.mark.parametrize("argv, text", [(["--span", "0"], "--span"), (["--span", "nan"], "--span"),
+                                        (["--rates", "0.01", "-1"], "--rates"),
+                                        (["--rates", "0.01", "0.01"], "--rates")])
+def test_bad_rates_and_span_are_refused(tmp_path, capsys, argv, text):
+    """Refused before any run, naming the option and the value, and nothing written."""
+    assert main(["lowrate-study", "--out", str(tmp_path / "x"), "--no-progress", *argv]) == 2
+    err = capsys.readouterr().err
+    assert f"error: {text} must be" in err and argv[-1] in err, err
+    assert not (tmp_path / "x").exists()
+
+
+def test_full_and_span_are_exclusive(tmp_path):
+    with pytest.raises(SystemExit):
+        main(["lowrate-study", "--out", str(tmp_path / "x"), "--full", "--span", "5"])

@@ -1,8 +1,8 @@
 """``ratetable lowrate-study``: the error of the mean rate over an averaging angle, per estimator, at low rates.
 
 Closed-loop runs (the table FMU, virtual sensors with their long-time terms, the PI rate loop on
-``gyro_w`` at 1 kHz) hold 1, 0.1, 0.01 and 0.001 deg/s.  After a ramp (0.2 s) and a settle (0.5 s),
-the run's span is cut into non-overlapping averaging windows of each angle (0.001, 0.01, 0.1, 1 deg:
+``gyro_w`` at 1 kHz) hold 1, 0.1, 0.01 and 0.001 deg/s (``--rates``: a subset or others).  After a ramp
+(0.2 s) and a settle (0.5 s), the run's span (2 s; ``--full`` 20 s; ``--span S``) is cut into non-overlapping averaging windows of each angle (0.001, 0.01, 0.1, 1 deg:
 ``L = angle / rate``), all of them (2 to 2000 per run); a window longer than the span is not run
 ("-").  The true mean rate of a window is ``(phi[end] - phi[start]) / L`` (the FMU's true angle).
 Estimators of it:
@@ -113,8 +113,15 @@ def register(sub) -> None:
     p.add_argument("--grades", nargs="+", default=["nav-fog", "tactical-fog"], metavar="GRADE",
                    help="gyro grades (default nav-fog tactical-fog)")
     p.add_argument("--runs", type=int, default=3, help="closed-loop runs per grade and rate (default 3)")
-    p.add_argument("--full", action="store_true",
-                   help=f"span of {SPAN_FULL:g} s per run (default {SPAN_DEFAULT:g} s): the 10 s windows too")
+    p.add_argument("--rates", nargs="+", type=float, default=list(RATES_DPS), metavar="DPS",
+                   help="held rates [deg/s] (default " + " ".join(f"{r:g}" for r in RATES_DPS) + ")")
+    span = p.add_mutually_exclusive_group()
+    span.add_argument("--full", action="store_true",
+                      help=f"span of {SPAN_FULL:g} s per run (default {SPAN_DEFAULT:g} s): the 10 s windows too")
+    span.add_argument("--span", type=float, default=None, metavar="S",
+                      help="analysed span per run [s] (default %g; --full: %g): a window longer than the span is "
+                           "not run, so 100 s windows need --span 100 (cost grows with the span)"
+                           % (SPAN_DEFAULT, SPAN_FULL))
     p.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
     p.add_argument("--out", required=True, help="output folder (study.csv, bias.csv, allan.csv, study.png, allan.png)")
     p.add_argument("--fmu", default=None, help="table FMU (default: ratetable's own, built when missing)")
@@ -343,6 +350,12 @@ def run(args) -> int:
 
     if args.runs < 1:
         raise ConfigError(f"--runs must be >= 1, got {args.runs}")
+    rates = tuple(args.rates)
+    bad = [r for r in rates if not (math.isfinite(r) and r > 0)]
+    if bad or len(set(rates)) != len(rates):
+        raise ConfigError(f"--rates must be distinct finite rates > 0 [deg/s], got {list(rates)}")
+    if args.span is not None and not (math.isfinite(args.span) and args.span > 0):
+        raise ConfigError(f"--span must be a finite time > 0 [s], got {args.span!r}")
     for g in args.grades:
         if type(get_grade(g)).__name__ != "GyroGrade":
             raise ConfigError(f"--grades: {g!r} is not a gyro grade")
@@ -356,10 +369,10 @@ def run(args) -> int:
                               "<lowrate-study>"))
     else:
         fmu = Path(args.fmu)
-    span = SPAN_FULL if args.full else SPAN_DEFAULT
+    span = args.span if args.span is not None else SPAN_FULL if args.full else SPAN_DEFAULT
     from tqdm import tqdm
 
-    jobs = [(g, rate, k) for g in args.grades for rate in RATES_DPS for k in range(args.runs)]
+    jobs = [(g, rate, k) for g in args.grades for rate in rates for k in range(args.runs)]
     errs: dict = {}
     bias: dict = {}
     allan: dict = {}
@@ -385,7 +398,7 @@ def run(args) -> int:
     enc = get_grade("encoder-0.3as")
     for g in args.grades:
         grade = get_grade(g)
-        for rate in RATES_DPS:
+        for rate in rates:
             w = rate * DEG
             for ang in ANGLES_DEG:
                 L = math.radians(ang) / w
@@ -529,17 +542,18 @@ def _print_table(rows, brows, grades) -> None:
                   + f" | {f(x['bound_dph'])} | {f(x['prior_dph'])} |")
 
 
-def _panels(grades):
-    """A figure with one log-log panel per grade (row) and rate (column), titled and gridded:
-    ``(fig, axes, [(ax, grade, rate), ...])``."""
+def _panels(grades, rows):
+    """A figure with one log-log panel per grade (row) and rate of ``rows`` (column, fastest first), titled
+    and gridded: ``(fig, axes, [(ax, grade, rate), ...])``."""
     from ratetable._plotting import pyplot
 
     plt = pyplot()
-    fig, axes = plt.subplots(len(grades), len(RATES_DPS), figsize=(4 * len(RATES_DPS), 3.2 * len(grades)),
+    rates = sorted({r["rate_dps"] for r in rows}, reverse=True)
+    fig, axes = plt.subplots(len(grades), len(rates), figsize=(4 * len(rates), 3.2 * len(grades)),
                              squeeze=False)
     cells = []
     for i, g in enumerate(grades):
-        for j, rate in enumerate(RATES_DPS):
+        for j, rate in enumerate(rates):
             ax = axes[i][j]
             ax.set_title(f"{g}, {rate:g} deg/s", fontsize=9)
             ax.grid(True, which="both", alpha=0.3)
@@ -550,7 +564,7 @@ def _panels(grades):
 def _plot_allan(arows, grades, path) -> None:
     from ratetable._plotting import save_figure
 
-    fig, axes, cells = _panels(grades)
+    fig, axes, cells = _panels(grades, arows)
     for ax, g, rate in cells:
         for name in ALLAN_SERIES:
             pts = [(r["tau_s"], r["adev_dph"]) for r in arows
@@ -566,7 +580,7 @@ def _plot_allan(arows, grades, path) -> None:
 def _plot(rows, grades, path) -> None:
     from ratetable._plotting import save_figure
 
-    fig, axes, cells = _panels(grades)
+    fig, axes, cells = _panels(grades, rows)
     for ax, g, rate in cells:
         sel = [r for r in rows if r["grade"] == g and r["rate_dps"] == rate]
         for name in ESTIMATORS:
