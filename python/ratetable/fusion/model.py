@@ -22,6 +22,7 @@ from ratetable.errors import FusionError
 
 __all__ = [
     "SensorModel",
+    "sensor_statuses",
     "Estimate",
     "BatchEstimate",
     "USED",
@@ -170,3 +171,37 @@ class BatchEstimate:
         fl = tuple(name for bit, name in FLAG_NAMES.items() if int(self.flags[i]) & bit)
         return Estimate(float(self.w[i]), float(self.lo[i]), float(self.hi[i]), self.method, st, res,
                         float(self.loglik[i]), fl)
+
+
+#: The note of a sensor with no estimate at a sample.
+UNAVAILABLE_NOTE = "no estimate at this sample (first sample, or its law does not hold at these conditions)"
+
+
+def sensor_statuses(sensors, st, dropped, texts: dict | None = None) -> tuple[dict, dict]:
+    """A streaming estimator's :class:`Estimate` ``status`` and ``notes`` of every sensor in ``sensors``:
+    the block's (``st``: used or gated), else ``"dropped"`` (in ``dropped``, tuples ``(name, law sd,
+    limit)``: negligible information) or ``"unavailable"``.  ``texts`` caches the drop notes' formatting by
+    their tuple (the same few bin values each sample)."""
+    if len(st) == len(sensors):
+        return {name: st[name] for name in sensors}, {}
+    drop = {d[0]: d for d in dropped}
+    status, notes = {}, {}
+    for name in sensors:
+        v = st.get(name)
+        if v is not None:
+            status[name] = v
+        elif name in drop:
+            status[name] = "dropped"
+            d = drop[name]
+            txt = None if texts is None else texts.get(d)
+            if txt is None:
+                txt = f"law std {d[1]:.3g} rad/s > drop_ratio x smallest = {d[2]:.3g} rad/s"
+                if texts is not None:
+                    if len(texts) > 10_000:
+                        texts.clear()
+                    texts[d] = txt
+            notes[name] = txt
+        else:
+            status[name] = "unavailable"
+            notes[name] = UNAVAILABLE_NOTE
+    return status, notes

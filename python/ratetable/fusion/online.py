@@ -86,14 +86,21 @@ from ratetable.estimators.base import BINS_PER_OCTAVE, COARSE, Conditions, Senso
 from ratetable.estimators.stream import StreamingEstimator
 from ratetable.fusion import METHODS
 from ratetable.fusion.base import _FLAG_TUPLES
-from ratetable.fusion.model import Estimate, SensorModel
+from ratetable.fusion.model import Estimate, SensorModel, sensor_statuses
 from ratetable.fusion.online_cache import (SHARED_BLOCKS, SHARED_LAWS, _hashable, _value_key,  # noqa: F401
                                            shared_block, shared_law, value_id)
 from ratetable.fusion.online_native import native_steps
 
 __all__ = ["FusedRateEstimator", "BINS_PER_OCTAVE", "COARSE"]
 
-_UNAVAILABLE = "no estimate at this sample (first sample, or its law does not hold at these conditions)"
+def _run_count(name: str, doc: str) -> property:
+    """A read-only count of the run: ``self._<name>`` on the Python paths, the C context's on the native one."""
+    attr = "_" + name
+
+    def get(self) -> int:
+        return getattr(self, attr) if self._nat is None else self._nat.counts()[name]
+
+    return property(get, doc=doc)
 
 
 class FusedRateEstimator(StreamingEstimator):
@@ -206,8 +213,8 @@ class FusedRateEstimator(StreamingEstimator):
     def reset(self, w0: float | None = None) -> None:
         """Forget the run: next frame is sample 0, at known rate ``w0`` (default: the constructor's)."""
         self.w0 = self.w0_default if w0 is None else float(w0)
-        self.k = 0
-        self.skipped = 0  # samples whose frame was lost (skip)
+        self._k = 0
+        self._skipped = 0  # samples whose frame was lost (skip)
         self._t = math.nan
         self._w = self.w0
         self._cond = Conditions(self.T0, self.w0)
@@ -216,7 +223,7 @@ class FusedRateEstimator(StreamingEstimator):
         if self._nat is not None:
             self._nat.reset(self.w0)
         self.last = None  #: the last sample's :class:`~ratetable.fusion.Estimate`
-        self.held = 0
+        self._held = 0
         self._flag_counts: dict[str, int] = {}
         self._used_counts = dict.fromkeys(self.sensors, 0)
         self._hist: dict[str, list] = {"w_est": [], "sd_pred": [], "flags": []}
@@ -232,33 +239,10 @@ class FusedRateEstimator(StreamingEstimator):
         if self._nat is not None:
             self._nat.set_record(self._record)
 
-    # the run's counts: in C on the native path
-    @property
-    def k(self) -> int:
-        """Samples since :meth:`reset` (lost ones included)."""
-        return self._k if self._nat is None else self._nat.counts()["k"]
-
-    @k.setter
-    def k(self, v: int) -> None:
-        self._k = v
-
-    @property
-    def held(self) -> int:
-        """Samples whose estimate was held (the block gave none)."""
-        return self._held if self._nat is None else self._nat.counts()["held"]
-
-    @held.setter
-    def held(self, v: int) -> None:
-        self._held = v
-
-    @property
-    def skipped(self) -> int:
-        """Samples whose frame was lost (:meth:`skip`)."""
-        return self._skipped if self._nat is None else self._nat.counts()["skipped"]
-
-    @skipped.setter
-    def skipped(self, v: int) -> None:
-        self._skipped = v
+    # the run's counts (read-only): the Python paths' attributes, or the C context's on the native path
+    k = _run_count("k", "Samples since :meth:`reset` (lost ones included).")
+    held = _run_count("held", "Samples whose estimate was held (the block gave none).")
+    skipped = _run_count("skipped", "Samples whose frame was lost (:meth:`skip`).")
 
     def channels_read(self) -> tuple:
         """Frame channels read by the fused sensors."""
@@ -306,7 +290,7 @@ class FusedRateEstimator(StreamingEstimator):
         return self._update_fast(frame, False)
 
     def _time(self, frame) -> float:
-        k = self.k
+        k = self._k
         try:
             t = float(frame["t"])
         except KeyError:
@@ -322,7 +306,7 @@ class FusedRateEstimator(StreamingEstimator):
 
     def _update_fast(self, frame: Mapping[str, float], full: bool = True):
         """The hot path: the reference path's steps (same order, same numbers) without its generic checks."""
-        k = self.k
+        k = self._k
         try:
             t = frame["t"]
         except KeyError:
@@ -391,7 +375,7 @@ class FusedRateEstimator(StreamingEstimator):
         flags = bflags
         if not -math.inf < w < math.inf:
             w = self._w
-            self.held += 1
+            self._held += 1
             flags = flags + ("held",)
         if bflags:
             fc = self._flag_counts
@@ -409,33 +393,10 @@ class FusedRateEstimator(StreamingEstimator):
             h["sd_pred"].append(1.0 / math.sqrt(inv) if inv > 0 else math.nan)
             h["flags"].append(",".join(bflags) if bflags else "")
         self._w, self._t = w, t
-        self.k = k + 1
+        self._k = k + 1
         if not full:
             return w
-        # every sensor's status: the block's, else dropped (negligible information) or unavailable
-        notes = {}
-        if len(st) == len(self.sensors):
-            status = {name: st[name] for name in self.sensors}
-        else:
-            status = {}
-            for name in self.sensors:
-                v = st.get(name)
-                if v is not None:
-                    status[name] = v
-                elif dropped and any(d[0] == name for d in dropped):
-                    status[name] = "dropped"
-                else:
-                    status[name] = "unavailable"
-                    notes[name] = _UNAVAILABLE
-            if dropped:
-                texts = self._drop_notes  # the same few (bin) values each sample: format each once
-                for d in dropped:
-                    txt = texts.get(d)
-                    if txt is None:
-                        if len(texts) > 10_000:
-                            texts.clear()
-                        txt = texts[d] = f"law std {d[1]:.3g} rad/s > drop_ratio x smallest = {d[2]:.3g} rad/s"
-                    notes[d[0]] = txt
+        status, notes = sensor_statuses(self.sensors, st, dropped, self._drop_notes)
         out = Estimate._make(w, lo, hi, method, status, res, ll, flags, notes)
         self.last = out
         return out
@@ -443,7 +404,7 @@ class FusedRateEstimator(StreamingEstimator):
     def _update_reference(self, frame: Mapping[str, float]) -> Estimate:
         """The reference path: each sensor's ``observe`` and ``law_key``, the block's checked ``update``."""
         t = self._time(frame)
-        k = self.k
+        k = self._k
         c = self._cond
         c.k, c.w = k, self._w  # conditions: the previous fused estimate
         y: dict[str, float] = {}
@@ -471,7 +432,7 @@ class FusedRateEstimator(StreamingEstimator):
         flags = est.flags
         if not math.isfinite(w):
             w = self._w
-            self.held += 1
+            self._held += 1
             flags = flags + ("held",)
         for f in est.flags:
             self._flag_counts[f] = self._flag_counts.get(f, 0) + 1
@@ -487,20 +448,8 @@ class FusedRateEstimator(StreamingEstimator):
             h["sd_pred"].append(1.0 / math.sqrt(inv) if inv > 0 else math.nan)
             h["flags"].append(",".join(est.flags))
         self._w, self._t = w, t
-        self.k = k + 1
-        # every sensor's status: the block's, else dropped (negligible information) or unavailable
-        status, notes = {}, {}
-        for e in self._ests:
-            n = e.name
-            if n in st:
-                status[n] = st[n]
-            elif n in y:
-                status[n] = "dropped"
-            else:
-                status[n] = "unavailable"
-                notes[n] = _UNAVAILABLE
-        for n, sd, lim in dropped:
-            notes[n] = f"law std {sd:.3g} rad/s > drop_ratio x smallest = {lim:.3g} rad/s"
+        self._k = k + 1
+        status, notes = sensor_statuses(self.sensors, st, dropped)
         out = Estimate._make(w, est.lo, est.hi, est.method, status, est.residual, est.loglik, flags, notes)
         self.last = out
         return out
@@ -512,16 +461,16 @@ class FusedRateEstimator(StreamingEstimator):
         if self._nat is not None:
             return self._nat.skip(frame)
         t = float(frame["t"])
-        if self.k and not abs((t - self._t) - self.T0) <= 1e-6 * self.T0:
-            raise ConfigError(f"fused rate estimator: lost sample {self.k} at t = {t!r} s is not one period "
+        if self._k and not abs((t - self._t) - self.T0) <= 1e-6 * self.T0:
+            raise ConfigError(f"fused rate estimator: lost sample {self._k} at t = {t!r} s is not one period "
                               f"T0 = {self.T0!r} s after the previous one (t = {self._t!r} s)")
         c = self._cond
-        c.k, c.w = self.k, self._w
+        c.k, c.w = self._k, self._w
         for e in self._ests:
             e.skip(c)
-        self.skipped += 1
+        self._skipped += 1
         self._t = t
-        self.k += 1
+        self._k += 1
 
     # ------------------------------------------------------------------ diagnostics
     def history(self) -> dict[str, np.ndarray]:
@@ -540,7 +489,7 @@ class FusedRateEstimator(StreamingEstimator):
             c = self._nat.counts()
             k, skipped, held, flags, used = c["k"], c["skipped"], c["held"], c["flags"], c["used"]
         else:
-            k, skipped, held = self.k, self.skipped, self.held
+            k, skipped, held = self._k, self._skipped, self._held
             flags, used = dict(self._flag_counts), dict(self._used_counts)
         return {"method": self.method, "samples": k, "skipped": skipped, "held": held, "flags": flags,
                 "used": used, "blocks_built": self.blocks_built, "laws": len(self._laws)}

@@ -53,7 +53,7 @@ from ratetable.estimators.gyro import GyroRate
 from ratetable.fusion._native import _CFLAGS
 from ratetable.fusion.base import _FLAG_TUPLES
 from ratetable.fusion.lsq import LeastSquaresFusion
-from ratetable.fusion.model import FLAG_NAMES, Estimate
+from ratetable.fusion.model import FLAG_NAMES, Estimate, sensor_statuses
 
 __all__ = ["NativeSteps", "native_steps", "load_fused", "FZ_MAXS"]
 
@@ -63,7 +63,6 @@ _NONE = -(2**63)
 _KINDS = {GyroRate: 0, EncoderRate: 1, TangentialRate: 2, CentripetalRate: 3}
 _DONE, _MISS_LAW, _MISS_BLOCK, _SLOW, _BAD_TIME, _FULL = range(6)
 _BITS = {nm: bit for bit, nm in FLAG_NAMES.items()}
-_UNAVAILABLE = "no estimate at this sample (first sample, or its law does not hold at these conditions)"
 _HIST0 = 16384
 
 
@@ -383,23 +382,10 @@ class NativeSteps:
                 res[nm] = y - (aw if mag else wr)
         bflags = _FLAG_TUPLES[fl]
         flags = bflags if math.isfinite(wr) else bflags + ("held",)
-        notes = {}
-        if len(st) == len(est.sensors):
-            status = {nm: st[nm] for nm in est.sensors}
-        else:
-            lim = out[7]
-            sds = {est._ests[i].name: out[8 + 2 * FZ_MAXS + o] for o, (i, _) in enumerate(obs)}
-            status = {}
-            for nm in est.sensors:
-                v = st.get(nm)
-                if v is not None:
-                    status[nm] = v
-                elif nm in sds:
-                    status[nm] = "dropped"
-                    notes[nm] = f"law std {sds[nm]:.3g} rad/s > drop_ratio x smallest = {lim:.3g} rad/s"
-                else:
-                    status[nm] = "unavailable"
-                    notes[nm] = _UNAVAILABLE
+        # the observed sensors the block does not hold were dropped (law sd > drop_ratio x the smallest, out[7])
+        dropped = [(est._ests[i].name, out[8 + 2 * FZ_MAXS + o], out[7]) for o, (i, _) in enumerate(obs)
+                   if est._ests[i].name not in st] if len(st) < len(est.sensors) else ()
+        status, notes = sensor_statuses(est.sensors, st, dropped, est._drop_notes)
         e = Estimate._make(w, lo, hi, method, status, res, ll, flags, notes)
         est.last = e
         return e
