@@ -145,6 +145,20 @@ def test_rates_and_span_choose_the_runs_and_the_windows(table_fmu, tmp_path):
     assert (out / "study.png").stat().st_size > 0
 
 
+def test_an_earlier_study_is_not_replaced_without_force(tmp_path, capsys):
+    """An --out folder holding an earlier study's files is refused before any run, naming them, and the
+    files are left as they were."""
+    out = tmp_path / "earlier"
+    out.mkdir()
+    (out / "study.csv").write_text("an earlier study\n")
+    assert main(["lowrate-study", "--rates", "0.01", "--span", "0.5", "--runs", "1", "--out", str(out),
+                 "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "already holds study.csv" in err and "--force" in err, err
+    assert (out / "study.csv").read_text() == "an earlier study\n"
+    assert sorted(f.name for f in out.iterdir()) == ["study.csv"]
+
+
 @pytest.mark.parametrize("argv, text", [(["--span", "0"], "--span"), (["--span", "nan"], "--span"),
                                         (["--rates", "0.01", "-1"], "--rates"),
                                         (["--rates", "0.01", "0.01"], "--rates")])

@@ -98,6 +98,8 @@ T0, RAMP, SETTLE = 1e-3, 0.2, 0.5
 MARGIN = 0.1
 DPH = math.pi / 180 / 3600  # 1 deg/h [rad/s]
 SPAN_DEFAULT, SPAN_FULL = 2.0, 20.0
+#: The files a study writes into --out (refused over an earlier study's without --force).
+OUTPUTS = ("study.csv", "bias.csv", "allan.csv", "study.png", "allan.png")
 
 
 def register(sub) -> None:
@@ -125,6 +127,7 @@ def register(sub) -> None:
     p.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
     p.add_argument("--out", required=True, help="output folder (study.csv, bias.csv, allan.csv, study.png, allan.png)")
     p.add_argument("--fmu", default=None, help="table FMU (default: ratetable's own, built when missing)")
+    p.add_argument("--force", action="store_true", help="replace the files of an earlier study in --out")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -343,6 +346,7 @@ def run(args) -> int:
 
     import numpy as np
 
+    from ratetable.cli._outputs import check_dir
     from ratetable.errors import ConfigError
     from ratetable.sensors import get_grade
     from ratetable.source.noise import make_suite
@@ -359,8 +363,7 @@ def run(args) -> int:
     for g in args.grades:
         if type(get_grade(g)).__name__ != "GyroGrade":
             raise ConfigError(f"--grades: {g!r} is not a gyro grade")
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = check_dir(args.out, OUTPUTS, force=args.force)
     if args.fmu is None:
         from ratetable.compose import table_fmu
         from ratetable.config.loader import loads
@@ -433,7 +436,7 @@ def run(args) -> int:
     _plot_allan(arows, args.grades, out / "allan.png")
     print(f"{len(jobs)} runs ({args.runs} per grade and rate, each also flown under encoder-position, "
           f"windowed-ML rate and windowed-ML position feedback), span {span:g} s each, in {time.perf_counter() - t_start:.0f} s; wrote "
-          + ", ".join(str(out / f) for f in ("study.csv", "bias.csv", "allan.csv", "study.png", "allan.png")))
+          + ", ".join(str(out / f) for f in OUTPUTS))
     return 0
 
 
