@@ -173,3 +173,51 @@ def test_bad_rates_and_span_are_refused(tmp_path, capsys, argv, text):
 def test_full_and_span_are_exclusive(tmp_path):
     with pytest.raises(SystemExit):
         main(["lowrate-study", "--out", str(tmp_path / "x"), "--full", "--span", "5"])
+
+
+def test_a_missing_fmu_is_refused_before_the_folder_is_made(tmp_path, capsys):
+    """A --fmu that is not there: exit 2 naming it, and the --out folder not created."""
+    out = tmp_path / "new" / "study"
+    assert main(["lowrate-study", "--rates", "0.01", "--span", "0.5", "--runs", "1", "--out", str(out),
+                 "--fmu", str(tmp_path / "nope.fmu"), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert f"--fmu {tmp_path / 'nope.fmu'}: FMU not found" in err, err
+    assert not (tmp_path / "new").exists()
+
+
+def test_ctrl_c_keeps_the_finished_runs(table_fmu, tmp_path, monkeypatch, capsys):
+    """Ctrl-C during the second of two runs: exit 130, the tables of the first run written and named, the
+    second rate's cells empty (0 windows), the first rate's as in a study of that rate alone."""
+    import ratetable.cli.lowrate_study as study
+
+    real = study._feedback_run
+    calls = []
+
+    def feedback_then_ctrl_c(fmu, suite, w, seed, span, feedback):
+        calls.append(w)
+        if len(calls) > 3:  # the first run's three feedback flights are done: Ctrl-C in the second run
+            raise KeyboardInterrupt
+        return real(fmu, suite, w, seed, span, feedback)
+
+    monkeypatch.setattr(study, "_feedback_run", feedback_then_ctrl_c)
+    out = tmp_path / "cut"
+    rc = main(["lowrate-study", "--grades", "tactical-fog", "--rates", "0.01", "0.1", "--span", "0.5",
+               "--runs", "1", "--out", str(out), "--fmu", str(table_fmu), "--no-progress"])
+    err = capsys.readouterr().err
+    assert rc == 130, err
+    assert "interrupted after 1 of 2 runs" in err and f"kept what was written: {out / 'study.csv'}" in err, err
+    rows = list(csv.DictReader(open(out / "study.csv")))
+    windows = {}
+    for r in rows:
+        windows.setdefault(float(r["rate_dps"]), []).append(int(r["windows"]))
+    assert set(windows) == {0.01, 0.1}
+    assert max(windows[0.01]) > 0 and max(windows[0.1]) == 0
+    assert (out / "study.png").stat().st_size > 0 and (out / "allan.png").stat().st_size > 0
+    # the first rate's cells equal a study of that rate alone (same seed: the same first run)
+    monkeypatch.setattr(study, "_feedback_run", real)
+    alone = tmp_path / "alone"
+    assert main(["lowrate-study", "--grades", "tactical-fog", "--rates", "0.01", "--span", "0.5", "--runs", "1",
+                 "--out", str(alone), "--fmu", str(table_fmu), "--no-progress"]) == 0
+    ref = [r for r in csv.DictReader(open(alone / "study.csv"))]
+    got = [r for r in rows if float(r["rate_dps"]) == 0.01]
+    assert got == ref

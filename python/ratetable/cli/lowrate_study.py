@@ -342,8 +342,6 @@ def _one_run(fmu, suite, w: float, seed, span: float, models: dict) -> dict:
 
 
 def run(args) -> int:
-    import csv
-
     import numpy as np
 
     from ratetable.cli._outputs import check_dir
@@ -363,7 +361,10 @@ def run(args) -> int:
     for g in args.grades:
         if type(get_grade(g)).__name__ != "GyroGrade":
             raise ConfigError(f"--grades: {g!r} is not a gyro grade")
-    out = check_dir(args.out, OUTPUTS, force=args.force)
+    # the folder is only checked here and created once the FMU is found (a bad --fmu leaves nothing behind)
+    out = check_dir(args.out, OUTPUTS, force=args.force, create=False)
+    if args.fmu is not None and not Path(args.fmu).is_file():
+        raise ConfigError(f"--fmu {args.fmu}: FMU not found")
     if args.fmu is None:
         from ratetable.compose import table_fmu
         from ratetable.config.loader import loads
@@ -383,23 +384,55 @@ def run(args) -> int:
     t_start = time.perf_counter()
     root = np.random.SeedSequence(args.seed)
     seeds = root.spawn(len(jobs))
-    for (g, rate, k), sq in tqdm(list(zip(jobs, seeds)), desc="lowrate-study", unit="run",
-                                 disable=args.no_progress, file=sys.stderr):
-        suite = make_suite(T0, g, "servo-qa2000", "servo-qa2000", "encoder-0.3as")
-        seed = int(sq.generate_state(1)[0])
-        res = _one_run(fmu, suite, rate * DEG, seed, span, models)
-        for (ang, name), v in res["err"].items():
-            errs.setdefault((g, rate, ang, name), []).extend(v)
-        for (ang, name), v in res["bias"].items():
-            bias.setdefault((g, rate, ang, name), []).extend(v)
-        for name, v in res["allan"].items():
-            allan.setdefault((g, rate, name), (res["m"], []))[1].append(v)
-        for fb in ("position", "window", "window_position"):
-            for ang, v in _feedback_run(fmu, suite, rate * DEG, seed, span, fb).items():
-                errs.setdefault((g, rate, ang, f"stab_{fb}"), []).extend(v)
+    done = 0
+    try:
+        for (g, rate, k), sq in tqdm(list(zip(jobs, seeds)), desc="lowrate-study", unit="run",
+                                     disable=args.no_progress, file=sys.stderr):
+            suite = make_suite(T0, g, "servo-qa2000", "servo-qa2000", "encoder-0.3as")
+            seed = int(sq.generate_state(1)[0])
+            res = _one_run(fmu, suite, rate * DEG, seed, span, models)
+            fb_res = {fb: _feedback_run(fmu, suite, rate * DEG, seed, span, fb)
+                      for fb in ("position", "window", "window_position")}
+            # a run counts once all its flights are in (an interrupted run adds nothing)
+            for (ang, name), v in res["err"].items():
+                errs.setdefault((g, rate, ang, name), []).extend(v)
+            for (ang, name), v in res["bias"].items():
+                bias.setdefault((g, rate, ang, name), []).extend(v)
+            for name, v in res["allan"].items():
+                allan.setdefault((g, rate, name), (res["m"], []))[1].append(v)
+            for fb, r in fb_res.items():
+                for ang, v in r.items():
+                    errs.setdefault((g, rate, ang, f"stab_{fb}"), []).extend(v)
+            done += 1
+    except KeyboardInterrupt:
+        if not done:
+            raise
+        # keep the finished runs: the tables and plots of what is in, said to be partial
+        print(f"\nlowrate-study: interrupted after {done} of {len(jobs)} runs; writing the tables of those",
+              file=sys.stderr)
+        _write(out, args.grades, rates, errs, bias, allan)
+        raise
+    rows = _write(out, args.grades, rates, errs, bias, allan)
+    print(f"{len(jobs)} runs ({args.runs} per grade and rate, each also flown under encoder-position, "
+          f"windowed-ML rate and windowed-ML position feedback), span {span:g} s each, in {time.perf_counter() - t_start:.0f} s; wrote "
+          + ", ".join(str(out / f) for f in OUTPUTS))
+    return 0
+
+
+def _write(out: Path, grades, rates, errs: dict, bias: dict, allan: dict) -> list[dict]:
+    """The study's tables (CSV), its printed table and plots from the runs collected so far; its rows."""
+    import csv
+
+    import numpy as np
+
+    from ratetable.cli._outputs import wrote
+    from ratetable.sensors import get_grade
+    from ratetable.units import DEG
+
+    out.mkdir(parents=True, exist_ok=True)
     rows, brows, arows = [], [], []
     enc = get_grade("encoder-0.3as")
-    for g in args.grades:
+    for g in grades:
         grade = get_grade(g)
         for rate in rates:
             w = rate * DEG
@@ -427,17 +460,14 @@ def run(args) -> int:
                                   "runs": len(vs), "adev_dph": math.sqrt(a) / DPH,
                                   "adev_pct": math.sqrt(a) / w * 100})
     for fname, rs in (("study.csv", rows), ("bias.csv", brows), ("allan.csv", arows)):
-        with open(out / fname, "w", newline="") as fh:
+        with open(wrote(out / fname), "w", newline="") as fh:
             wr = csv.DictWriter(fh, fieldnames=list(rs[0]))
             wr.writeheader()
             wr.writerows(rs)
-    _print_table(rows, brows, args.grades)
-    _plot(rows, args.grades, out / "study.png")
-    _plot_allan(arows, args.grades, out / "allan.png")
-    print(f"{len(jobs)} runs ({args.runs} per grade and rate, each also flown under encoder-position, "
-          f"windowed-ML rate and windowed-ML position feedback), span {span:g} s each, in {time.perf_counter() - t_start:.0f} s; wrote "
-          + ", ".join(str(out / f) for f in OUTPUTS))
-    return 0
+    _print_table(rows, brows, grades)
+    _plot(rows, grades, wrote(out / "study.png"))
+    _plot_allan(arows, grades, wrote(out / "allan.png"))
+    return rows
 
 
 def _rms(e) -> tuple[float, float, int]:
