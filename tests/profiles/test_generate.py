@@ -23,34 +23,12 @@ from ratetable.profiles.inverse import inverse_dynamics, steady_state
 from ratetable.profiles.kinematics import scurve
 from ratetable.profiles.ocp import _interval_function
 
+from _support.hand_inverse import hand_inverse
+
 LIM_RTOL = 1e-6
 
 
 # --- hand physics (fmu/readme.md), for the bounds ------------------------------------------------------
-def hand_inverse(P, phi, w, a, j):
-    """Current and command voltage for the motion (phi, w, a, j), written from the readme's equations."""
-    p = P["motor.p_lim"]
-    psi = [P[f"psi_cog[{k}]"] for k in (1, 2, 3)]
-    Tc = [P[f"T_cog[{k}]"] for k in (1, 2, 3)]
-    N = P["N_cog"]
-    tau_f = -(P["c_v"] * w + (P["T_C"] + (P["T_S"] - P["T_C"]) * np.exp(-(w / P["w_S"]) ** 2)) * np.tanh(w / P["w_eps"]))
-    dtau_f = -(P["c_v"] + (P["T_C"] + (P["T_S"] - P["T_C"]) * np.exp(-(w / P["w_S"]) ** 2))
-               * (1 - np.tanh(w / P["w_eps"]) ** 2) / P["w_eps"]
-               + (P["T_S"] - P["T_C"]) * np.exp(-(w / P["w_S"]) ** 2) * (-2 * w / P["w_S"] ** 2)
-               * np.tanh(w / P["w_eps"]))
-    tau_c = sum(T * np.sin((k + 1) * N * phi + ps) for k, (T, ps) in enumerate(zip(Tc, psi)))
-    dtau_c = sum(T * (k + 1) * N * np.cos((k + 1) * N * phi + ps) for k, (T, ps) in enumerate(zip(Tc, psi)))
-    # J a = kt i + tau_f + tau_c  ->  i;   J j = kt di + dtau_f a + dtau_c w  ->  di
-    i = (P["J"] * a - tau_f - tau_c) / P["kt"]
-    di = (P["J"] * j - dtau_f * a - dtau_c * w) / P["kt"]
-    # L di = sat(v) - R_lim (i - sat(i)) - R i - ke w  ->  sat(v) = s  ->  v = s / (1 - (s/V)^p)^(1/p)
-    sat_i = i / (1 + (i / P["I_max"]) ** p) ** (1 / p)
-    s = P["L"] * di + P["R_lim"] * (i - sat_i) + P["R"] * i + P["ke"] * w
-    with np.errstate(invalid="ignore"):
-        v = s / (1 - (s / P["V_max"]) ** p) ** (1 / p)
-    return i, v
-
-
 def hand_accel_bound(P, i_max):
     """|a| <= (kt i_max + sum |T_cog|) / J while speeding up (friction opposes the motion)."""
     return (P["kt"] * i_max + sum(abs(P[f"T_cog[{k}]"]) for k in (1, 2, 3))) / P["J"]
@@ -134,6 +112,8 @@ def mt_current(plant):
 
 
 def test_min_time_current_limited_between_hand_bounds(plant, P, mt_current):
+    # the current limit binds: the S-curve does not reach the lower bound, so the OCP is solved
+    assert mt_current.profile.meta["method"] == "OCP" and mt_current.ocp
     lim = mt_current.limits
     T = mt_current.profile.duration
     T_lb = 5.0 / hand_accel_bound(P, lim.i_max)
@@ -158,7 +138,9 @@ def test_min_time_current_limited_meets_limits_on_nodes_and_fmu(plant, replay, m
 
 def test_min_time_acceleration_and_jerk_limited_equals_scurve(plant, P, replay):
     lim = Limits.from_plant(plant, a_max=20.0, j_max=1000.0)
-    res = min_time(plant, 0.0, 2.5, lim)
+    # the OCP itself (by default this request gets the closed-form S-curve: tests/profiles/test_closed_form.py)
+    res = min_time(plant, 0.0, 2.5, lim, method="ocp")
+    assert res.profile.meta["method"] == "OCP"
     T = res.profile.duration
     # a and j bind: hand lower bound = hand S-curve time (when the S-curve is feasible) = 2.5/20 + 20/1000
     tr = scurve(0.0, 2.5, 20.0, 1000.0, n=2001)
@@ -182,7 +164,9 @@ def test_min_time_warm_start_reproduces_cold_solution(plant, mt_current):
 # --- minimum jerk ----------------------------------------------------------------------------------------
 def test_min_jerk_is_the_quintic_and_replays(plant, replay):
     dw, T = 3.0, 0.25
-    res = min_jerk(plant, 0.0, dw, T)
+    # the OCP itself (by default the quintic is returned in closed form: tests/profiles/test_closed_form.py)
+    res = min_jerk(plant, 0.0, dw, T, method="ocp")
+    assert res.profile.meta["method"] == "OCP"
     assert res.profile.duration == pytest.approx(T, rel=1e-12)
     ocp = res.ocp[-1]
     assert ocp.x[1, -1] == pytest.approx(dw, rel=1e-8) and abs(ocp.a[-1]) < 1e-6 and abs(ocp.j[-1]) < 1e-4

@@ -34,6 +34,10 @@ CASES = {
     "dwell-up": lambda p, lim: dwell(p, 1.0, 0.05, lim, w0=-1.0, warm=False),
     "dwell-down": lambda p, lim: dwell(p, -1.0, 0.05, lim, w0=1.0, warm=False),
     "sine": lambda p, lim: sine(p, 1.0, 2.0, 1, lim, ramp=0.25, warm=False),
+    # the four changes above meet every limit in closed form (the S-curve, the quintic: profiles/closed_form.py);
+    # the OCP's own solutions of two of them, through zero rate too
+    "min-time-up-ocp": lambda p, lim: min_time(p, -W, W, lim, warm=False, method="ocp"),
+    "min-jerk-down-ocp": lambda p, lim: min_jerk(p, W, -W, 0.4, lim, warm=False, method="ocp"),
 }
 
 

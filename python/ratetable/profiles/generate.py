@@ -43,6 +43,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ratetable.errors import ConfigError
+from ratetable.profiles import closed_form as cf
 from ratetable.profiles.errors import InfeasibleProfileError, ProfileSolverError
 from ratetable.profiles.inverse import inverse_dynamics
 from ratetable.profiles.kinematics import Trajectory, quintic_from, quintic_to, scurve, scurve_time, smoothstep
@@ -55,7 +56,7 @@ from ratetable.profiles.refine import SAMPLES, flip_density, graded_times, jerk_
 from ratetable.profiles.symbolic import SymbolicPlant
 
 __all__ = ["ProfileResult", "min_time", "min_jerk", "dwell", "sine", "feasible_scurve", "N_BUCKETS",
-           "check_motion"]
+           "check_motion", "METHODS"]
 
 #: Interval counts used (the smallest one >= T / tau_e is taken): few distinct problems, so the cache hits.
 N_BUCKETS = (100, 150, 200, 300, 400, 600, 800, 1200, 1600, 2400, 3200, 4800, 6400)
@@ -91,6 +92,10 @@ MIN_TIME_SLOWER = 1e-3
 #: The OCP uses the smoothed model (:mod:`ratetable.profiles.flip`) when the motion's rate comes within
 #: this many ``w_min`` of zero (beyond it the two models' frictions agree to ~1e-17).
 NEAR_ZERO = 20.0
+#: ``method`` of the kinds: ``'auto'`` returns the closed-form optimum (the S-curve, the quintic) when it
+#: meets every limit and solves the OCP otherwise (:mod:`ratetable.profiles.closed_form`); ``'ocp'`` always
+#: solves the OCP.
+METHODS = ("auto", "ocp")
 
 
 @dataclass
@@ -159,6 +164,11 @@ def _stiffness(plant: SymbolicPlant, guess: dict, limits: Limits, at_current_lim
         lim = np.vstack([xs[0], xs[1], np.sign(xs[2] + 1e-300) * limits.i_max])
         xs, vs = np.hstack([xs, lim]), np.r_[vs, vs]
     return float(np.max(plant.stiffness(xs, vs)))
+
+
+def _check_method(method: str) -> None:
+    if method not in METHODS:
+        raise ConfigError(f"profile method must be one of {', '.join(METHODS)}, got {method!r}")
 
 
 def _peaks(motion_i, motion_v, a, j, w) -> dict[str, float]:
@@ -309,6 +319,9 @@ def _flip_meta(sm: Smoothing | None) -> str:
             "v_ff from the real model's inverse where the two differ")
 
 
+_CLOSED_FLIP = "v_ff from the real model's inverse, nodes graded where the rate crosses zero"
+
+
 def _consistent(prof: Profile, meta: dict) -> Profile:
     """``prof`` with ``phi_ref`` re-integrated from its first node (joins add rounding) and ``meta``."""
     return Profile(prof.t, integrate_rate(prof.t, prof.w_ref, prof.a_ref, prof.phi_ref[0]), prof.w_ref,
@@ -325,7 +338,7 @@ def _check_result(res: OcpResult, limits: Limits, what: str) -> None:
 
 # --- the kinds ----------------------------------------------------------------------------------------
 def min_time(plant: SymbolicPlant, w0: float, w1: float, limits: Limits | None = None, *, N: int | None = None,
-             phi0: float = 0.0, warm: bool = True) -> ProfileResult:
+             phi0: float = 0.0, warm: bool = True, method: str = "auto") -> ProfileResult:
     """Minimum-time rate change ``w0 -> w1`` [rad/s] from a steady start to ``a = 0`` at ``w1``.
 
     Parameters
@@ -344,6 +357,11 @@ def min_time(plant: SymbolicPlant, w0: float, w1: float, limits: Limits | None =
         Allow a warm start from a stored solution of a request within
         :data:`MIN_TIME_WARM_RADIUS` (farther neighbours measured slower
         than a cold start).
+    method : str
+        ``'auto'`` (default): when the feasible S-curve takes exactly the lower bound's time and meets
+        every limit along its motion, it is the optimum and is returned without an OCP
+        (:mod:`ratetable.profiles.closed_form`); otherwise, and always with ``'ocp'`` or an explicit
+        ``N``, the OCP is solved.
 
     Raises
     ------
@@ -352,6 +370,7 @@ def min_time(plant: SymbolicPlant, w0: float, w1: float, limits: Limits | None =
     ProfileSolverError
         When IPOPT fails on a request the checks found feasible.
     """
+    _check_method(method)
     limits = limits or Limits.from_plant(plant)
     what = f"minimum-time change {w0:.6g} -> {w1:.6g} rad/s"
     if w0 == w1:
@@ -361,6 +380,20 @@ def min_time(plant: SymbolicPlant, w0: float, w1: float, limits: Limits | None =
     T_lb, binding = time_lower_bound(plant, limits, w0, w1)
     bb, _inv_bb = feasible_scurve(plant, limits, w0, w1, phi0)
     T_bb = bb.duration
+    if method == "auto" and N is None and T_bb <= T_lb * (1 + 1e-12):
+        # the S-curve reaches the lower bound: nothing is faster (closed_form)
+        A = float(np.max(np.abs(bb.a)))
+        J = limits.j_max if math.isfinite(limits.j_max) else float(np.max(np.abs(bb.j)))
+        got = cf.closed_form_profile(plant, limits, cf.scurve_pieces(w0, w1, A, J, phi0),
+                                     "closed form: the S-curve reaches the lower bound")
+        if got is not None:
+            shape, prof, peaks = got
+            prof = _consistent(prof, meta={"kind": "min-time", "w0": f"{w0!r} rad/s", "w1": f"{w1!r} rad/s",
+                                           "limits": limits.as_meta(), "T": f"{shape.T!r} s",
+                                           "T_lower_bound": f"{T_lb!r} s ({', '.join(binding)})",
+                                           "T_scurve": f"{T_bb!r} s", "N": str(shape.t.size - 1), "n_sub": "0",
+                                           "method": shape.status, "friction_flip": _CLOSED_FLIP})
+            return ProfileResult(prof, "min-time", limits, peaks, 0.0, 0, (T_lb, T_bb), [])
     op, sm = _ocp_model(plant, limits, bb.w)
     N, n_sub = _grid(op, T_bb, N, _stiffness(op, _guess(op, bb, limits), limits, "current" in binding))
     prob = get_problem(op, "min_time", N, n_sub, limits)
@@ -391,7 +424,7 @@ def min_time(plant: SymbolicPlant, w0: float, w1: float, limits: Limits | None =
                                    "limits": limits.as_meta(), "T": f"{res.T!r} s",
                                    "T_lower_bound": f"{T_lb!r} s ({', '.join(binding)})",
                                    "T_scurve": f"{T_bb!r} s", "N": str(N), "n_sub": str(n_sub),
-                                   "friction_flip": _flip_meta(sm), "ipopt": res.status})
+                                   "method": "OCP", "friction_flip": _flip_meta(sm), "ipopt": res.status})
     return ProfileResult(prof, "min-time", limits, peaks, sum(r.solve_time for r in results),
                          sum(r.iterations for r in results), (T_lb, T_bb), results)
 
@@ -401,8 +434,21 @@ def _snap_cost(res: OcpResult) -> float:
     return float(np.sum(np.diff(res.j) ** 2) * (res.t.size - 1) / res.T)
 
 
-def _min_jerk_ocp(plant, limits, x0, j0, term, T, N, what, warm, key, guess_tr, snap_bound=None):
-    """A min-jerk OCP from the real model's state ``x0``: (result, solves, n_sub, smoothing, profile, peaks)."""
+def _min_jerk_ocp(plant, limits, x0, j0, term, T, N, what, warm, key, guess_tr, snap_bound=None, method="auto"):
+    """A min-jerk change from the real model's state ``x0``: (result, solves, n_sub, smoothing, profile, peaks).
+
+    With ``method`` ``'auto'`` and no ``N``, the quintic through the end values when it meets every limit
+    (:mod:`ratetable.profiles.closed_form`; ``result`` is then a :class:`~ratetable.profiles.closed_form.ClosedForm`,
+    no solves, ``n_sub`` 0); else the OCP.
+    """
+    if method == "auto" and N is None:
+        a0 = float(np.asarray(plant.accel(x0, plant.p)).ravel()[0])
+        got = cf.closed_form_profile(plant, limits, cf.quintic_pieces(float(x0[1]), a0, float(j0), *map(float, term),
+                                                                      float(T), float(x0[0])),
+                                     "closed form: the quintic through the end values")
+        if got is not None:
+            shape, prof, peaks = got
+            return shape, [], 0, None, prof, peaks
     coarse = guess_tr(201)
     op, sm = _ocp_model(plant, limits, coarse.w)
     if sm is not None:
@@ -434,14 +480,18 @@ def _min_jerk_ocp(plant, limits, x0, j0, term, T, N, what, warm, key, guess_tr, 
 
 
 def min_jerk(plant: SymbolicPlant, w0: float, w1: float, T: float, limits: Limits | None = None, *,
-             N: int | None = None, phi0: float = 0.0, a1: float = 0.0, warm: bool = True) -> ProfileResult:
+             N: int | None = None, phi0: float = 0.0, a1: float = 0.0, warm: bool = True,
+             method: str = "auto") -> ProfileResult:
     """Smoothest (least ``int (dj/dt)^2 dt``) rate change ``w0 -> w1`` in ``T`` seconds.
 
     Starts steady (``a = j = 0``) and ends with acceleration ``a1`` [rad/s^2]
     and zero jerk.  ``N`` defaults to the smallest of :data:`N_BUCKETS` with
     ``T / N <= L/R``; ``phi0``, ``warm`` as for :func:`min_time`.  ``T`` below the hand lower bound raises
-    :class:`InfeasibleProfileError` naming the limits that set the bound.
+    :class:`InfeasibleProfileError` naming the limits that set the bound.  ``method`` ``'auto'`` (default)
+    returns the quintic through the end values when it meets every limit along its motion (it is then
+    the optimum, :mod:`ratetable.profiles.closed_form`), else solves the OCP; ``'ocp'`` always solves it.
     """
+    _check_method(method)
     limits = limits or Limits.from_plant(plant)
     what = f"minimum-jerk change {w0:.6g} -> {w1:.6g} rad/s in {T:.6g} s"
     if not T > 0:
@@ -460,11 +510,15 @@ def min_jerk(plant: SymbolicPlant, w0: float, w1: float, T: float, limits: Limit
     # the quintic's int (dj/dt)^2 dt = 720 dw^2 / T^5
     res, results, n_sub, sm, prof, peaks = _min_jerk_ocp(plant, limits, x0, 0.0, (w1, a1, 0.0), T, N, what, warm, key,
                                                  lambda n: smoothstep(w0, w1, T, n=n, phi0=phi0),
-                                                 snap_bound=720 * (w1 - w0) ** 2 / T**5 if a1 == 0.0 else None)
+                                                 snap_bound=720 * (w1 - w0) ** 2 / T**5 if a1 == 0.0 else None,
+                                                 method=method)
     N = res.x.shape[1] - 1
+    closed = isinstance(res, cf.ClosedForm)
     prof = _consistent(prof, meta={"kind": "min-jerk", "w0": f"{w0!r} rad/s", "w1": f"{w1!r} rad/s",
                                    "T": f"{T!r} s", "limits": limits.as_meta(), "N": str(N), "n_sub": str(n_sub),
-                                   "friction_flip": _flip_meta(sm), "ipopt": res.status})
+                                   "method": res.status if closed else "OCP",
+                                   "friction_flip": _CLOSED_FLIP if closed else _flip_meta(sm),
+                                   "ipopt": "not run" if closed else res.status})
     return ProfileResult(prof, "min-jerk", limits, peaks, sum(r.solve_time for r in results),
                          sum(r.iterations for r in results), None, results)
 
@@ -479,14 +533,16 @@ def _hold_profile(plant, limits, traj: Trajectory, what: str) -> tuple[Profile, 
 
 
 def dwell(plant: SymbolicPlant, rate: float, duration: float, limits: Limits | None = None, *, w0: float = 0.0,
-          ramp: float | None = None, N: int | None = None, phi0: float = 0.0, warm: bool = True) -> ProfileResult:
+          ramp: float | None = None, N: int | None = None, phi0: float = 0.0, warm: bool = True,
+          method: str = "auto") -> ProfileResult:
     """A min-jerk ramp ``w0 -> rate`` in ``ramp`` seconds, then ``duration`` seconds at ``rate`` [rad/s].
 
     The hold's nodes resolve the cogging torque (:data:`COG_NODES_PER_PERIOD` per
     period of its highest harmonic), so ``v_ff`` carries the cogging and
     friction feed-forward of the model.  ``ramp`` defaults to twice the hand
-    lower bound of the rate change (at least 0.1 s).
+    lower bound of the rate change (at least 0.1 s).  ``method`` as for :func:`min_jerk` (the ramp).
     """
+    _check_method(method)
     limits = limits or Limits.from_plant(plant)
     if not duration > 0:
         raise ConfigError(f"dwell duration must be > 0, got {duration!r}")
@@ -496,7 +552,7 @@ def dwell(plant: SymbolicPlant, rate: float, duration: float, limits: Limits | N
     if rate != w0:
         if ramp is None:
             ramp = max(0.1, 2 * time_lower_bound(plant, limits, w0, rate)[0])
-        r = min_jerk(plant, w0, rate, ramp, limits, N=N, phi0=phi0, warm=warm)
+        r = min_jerk(plant, w0, rate, ramp, limits, N=N, phi0=phi0, warm=warm, method=method)
         parts.append(r.profile)
         peaks.append(r.peaks)
         results += r.ocp
@@ -524,13 +580,15 @@ def dwell(plant: SymbolicPlant, rate: float, duration: float, limits: Limits | N
 
 def sine(plant: SymbolicPlant, amplitude: float, frequency: float, cycles: int = 5, limits: Limits | None = None, *,
          offset: float = 0.0, ramp: float | None = None, N: int | None = None, phi0: float = 0.0,
-         warm: bool = True) -> ProfileResult:
+         warm: bool = True, method: str = "auto") -> ProfileResult:
     """``w = offset + amplitude sin(2 pi frequency t)`` for ``cycles`` whole periods, with ramps in and out.
 
     The table starts and ends holding ``offset`` [rad/s]; min-jerk ramps of
     ``ramp`` seconds (default one period, at least 0.1 s) bring rate,
-    acceleration and jerk to the sinusoid's at phase 0 and back.
+    acceleration and jerk to the sinusoid's at phase 0 and back.  ``method`` as for :func:`min_jerk` (the
+    ramps).
     """
+    _check_method(method)
     limits = limits or Limits.from_plant(plant)
     if not (amplitude > 0 and frequency > 0):
         raise ConfigError(f"sine amplitude and frequency must be > 0, got {amplitude!r}, {frequency!r}")
@@ -568,7 +626,8 @@ def sine(plant: SymbolicPlant, amplitude: float, frequency: float, cycles: int =
     entry_guess = lambda n: quintic_to(offset, offset, a_s, ramp, n=n, phi0=phi0)  # noqa: E731
     x0, _ = _start_state(plant, phi0, offset)
     r_in, res_in, _, _, p_in, pk_in = _min_jerk_ocp(plant, limits, x0, 0.0, (offset, a_s, 0.0), ramp, N, what + " (entry ramp)",
-                                    warm, ("sine-entry", (offset, a_s, ramp), (amplitude, a_s, ramp)), entry_guess)
+                                    warm, ("sine-entry", (offset, a_s, ramp), (amplitude, a_s, ramp)), entry_guess,
+                                    method=method)
     phi_s = float(r_in.x[0, -1])
     traj = Trajectory(t, phi_s + traj_rel[0], *traj_rel[1:])
     body, pk_body = _hold_profile(plant, limits, traj, what)
@@ -576,7 +635,8 @@ def sine(plant: SymbolicPlant, amplitude: float, frequency: float, cycles: int =
     # the exit ramp's guess likewise leaves the sine's end state (acceleration a_s) instead of sitting on the offset
     exit_guess = lambda n: quintic_from(offset, a_s, offset, ramp, n=n, phi0=float(traj.phi[-1]))  # noqa: E731
     r_out, res_out, _, _, p_out, pk_out = _min_jerk_ocp(plant, limits, x_end, 0.0, (offset, 0.0, 0.0), ramp, N,
-                                      what + " (exit ramp)", warm, ("sine-exit", (offset, a_s, ramp), (amplitude, a_s, ramp)), exit_guess)
+                                      what + " (exit ramp)", warm, ("sine-exit", (offset, a_s, ramp), (amplitude, a_s, ramp)), exit_guess,
+                                      method=method)
     out = p_in.then(body).then(p_out)
     out = _consistent(out,
                       meta={"kind": "sine", "amplitude": f"{amplitude!r} rad/s", "frequency": f"{frequency!r} Hz",

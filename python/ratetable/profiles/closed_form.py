@@ -1,0 +1,199 @@
+"""Closed-form optima: the S-curve and the quintic, when they meet every limit.
+
+Why
+---
+The table is differentially flat in its angle (:mod:`ratetable.profiles.inverse`): any smooth
+motion ``phi(t)`` is flown by the voltage its inverse dynamics gives, so the OCPs' only
+constraints on the *motion* are the limits.  Two of the kinds then have a known optimum:
+
+* **minimum time.** :func:`~ratetable.profiles.limits.time_lower_bound` is a lower bound on
+  the duration of *any* motion within the limits (the acceleration and jerk limits, and the
+  acceleration the current limit allows).  When the S-curve of
+  :func:`~ratetable.profiles.generate.feasible_scurve` takes exactly that time and meets every
+  limit along its motion, nothing is faster: it is the optimum (bang-bang in jerk).
+* **minimum jerk.** ``int (dj/dt)^2 dt`` with the rate, acceleration and jerk given at both
+  ends is least for the quintic rate polynomial through those six values (calculus of
+  variations: ``w^(6) = 0``).  When that quintic meets every limit along its motion, it is the
+  optimum of the limited problem too, whose feasible motions are a subset.
+
+Then no OCP is solved: the motion is evaluated in closed form on nodes that resolve what a
+``v_ff`` linear between nodes must carry, and ``v_ff`` is the real model's inverse dynamics
+there, as for a dwell or a sinusoid.  The OCP's own solution differs from these by its
+discretisation (its minimum time is 4e-5-1.3e-4 longer, measured), and it takes 0.3-2 s;
+this path takes milliseconds.  When the closed form breaks a limit (a current- or
+voltage-limited change, a quintic above the acceleration limit, ...), the caller solves the OCP.
+
+Nodes (:func:`motion_nodes`)
+----------------------------
+Per piece of the motion (between the S-curve's jerk corners), graded with the density
+``max(rho_base, rho_cog, rho_flip)`` [nodes/s]: ``rho_base = NODES_PER_TAU / (L/R)`` (the OCP's
+spacing is ``<= L/R``); ``rho_cog`` gives :data:`~ratetable.profiles.generate.COG_NODES_PER_PERIOD`
+nodes per period of the highest cogging harmonic at the local rate (the dwell's rule);
+``rho_flip`` resolves the friction flip where the rate crosses zero
+(:func:`~ratetable.profiles.refine.flip_density`, the sinusoid's rule).  At an interior jerk corner
+the voltage steps (``L J dj / kt``: 0.23 V for the default table at 20000 deg/s^3), so the corner
+gets two nodes :data:`CORNER_GAP` apart, the first with the jerk before it, the second with the
+jerk after.  Every limit is checked at the nodes and at the midpoints between them.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ratetable.profiles.inverse import inverse_dynamics
+from ratetable.profiles.kinematics import _phases
+from ratetable.profiles.limits import LIMIT_NAMES, Limits
+from ratetable.profiles.profile import Profile, integrate_rate
+from ratetable.profiles.refine import flip_density, graded_times, jerk_tolerance
+from ratetable.profiles.symbolic import SymbolicPlant
+
+__all__ = ["ClosedForm", "NODES_PER_TAU", "CORNER_GAP", "scurve_pieces", "quintic_pieces", "motion_nodes",
+           "closed_form_profile"]
+
+#: Base node density: nodes per electrical time constant L/R.
+NODES_PER_TAU = 2.0
+#: Gap [s] between the two nodes of an interior jerk corner (where the voltage steps).
+CORNER_GAP = 1e-6
+#: Samples per base node spacing at which the node density is evaluated.
+SAMPLES = 16
+#: Relative tolerance on the limits (as :data:`ratetable.profiles.generate.LIMIT_RTOL`).
+LIMIT_RTOL = 1e-6
+#: Nodes per period of the highest cogging harmonic (as the dwell's).
+COG_NODES_PER_PERIOD = 64
+
+
+@dataclass(frozen=True)
+class Piece:
+    """A polynomial piece of a motion on ``[t0, t1]``: ``w(t0 + tau) = sum c_k tau^k`` (rate, rad/s)."""
+
+    t0: float
+    t1: float
+    phi0: float
+    c: tuple[float, ...]
+
+    def at(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``phi, w, a, j`` at times ``t`` (inside the piece)."""
+        tau = np.asarray(t, float) - self.t0
+        c = np.asarray(self.c, float)
+        k = np.arange(c.size)
+        w = np.polyval(c[::-1], tau)
+        a = np.polyval((c[1:] * k[1:])[::-1], tau) if c.size > 1 else np.zeros_like(tau)
+        j = np.polyval((c[2:] * k[2:] * (k[2:] - 1))[::-1], tau) if c.size > 2 else np.zeros_like(tau)
+        phi = self.phi0 + tau * np.polyval((c / (k + 1))[::-1], tau)
+        return phi, w, a, j
+
+    def end(self) -> tuple[float, float]:
+        """(angle, rate) at ``t1``."""
+        phi, w, _a, _j = self.at(np.array([self.t1]))
+        return float(phi[0]), float(w[0])
+
+
+@dataclass(frozen=True)
+class ClosedForm:
+    """A closed-form motion on nodes, for the callers of the OCP path.
+
+    ``t`` node times [s]; ``x`` (3, n) angle, rate and the real model's current [rad, rad/s, A];
+    ``v`` node voltages [V]; ``a``, ``j`` node acceleration and jerk; ``T`` duration [s];
+    ``status`` what it is (written into the profile's metadata).
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    j: np.ndarray
+    T: float
+    status: str
+
+
+def scurve_pieces(w0: float, w1: float, a_max: float, j_max: float, phi0: float = 0.0) -> list[Piece]:
+    """The S-curve ``w0 -> w1`` of :func:`ratetable.profiles.kinematics.scurve` as polynomial pieces (one per
+    phase of constant jerk; phases of zero length left out)."""
+    sign = 1.0 if w1 >= w0 else -1.0
+    pieces = []
+    ts, ph, w = 0.0, float(phi0), float(w0)
+    for dur, jk, a_s in _phases(abs(w1 - w0), a_max, j_max):
+        a_s, jk = sign * a_s, sign * jk
+        if dur > 0:
+            pieces.append(Piece(ts, ts + dur, ph, (w, a_s, jk / 2)))
+        ph += w * dur + a_s * dur**2 / 2 + jk * dur**3 / 6
+        w += a_s * dur + jk * dur**2 / 2
+        ts += dur
+    return pieces
+
+
+def quintic_pieces(w0: float, a0: float, j0: float, w1: float, a1: float, j1: float, T: float,
+                   phi0: float = 0.0) -> list[Piece]:
+    """The quintic rate ``w(t)`` on ``[0, T]`` with ``w, a, j`` given at both ends (one piece)."""
+    c0, c1, c2 = float(w0), float(a0), float(j0) / 2
+    # the three end conditions on c3, c4, c5
+    M = np.array([[T**3, T**4, T**5], [3 * T**2, 4 * T**3, 5 * T**4], [6 * T, 12 * T**2, 20 * T**3]])
+    r = np.array([w1 - (c0 + c1 * T + c2 * T**2), a1 - (c1 + 2 * c2 * T), j1 - 2 * c2])
+    c3, c4, c5 = np.linalg.solve(M, r)
+    return [Piece(0.0, float(T), float(phi0), (c0, c1, c2, float(c3), float(c4), float(c5)))]
+
+
+def motion_nodes(plant: SymbolicPlant, limits: Limits, pieces: list[Piece]) -> list[np.ndarray]:
+    """Node times per piece (ends included) that resolve the base spacing, the cogging and the flip (module)."""
+    tau_e = plant.param("L") / plant.param("R")
+    rho_base = NODES_PER_TAU / tau_e
+    n_cog = plant.param("N_cog") if "N_cog" in plant.p_names else 0.0
+    eps = jerk_tolerance(limits, 1.0 / rho_base)
+    out = []
+    for pc in pieces:
+        m = max(2, math.ceil((pc.t1 - pc.t0) * rho_base * SAMPLES) + 1)
+        ts = np.linspace(pc.t0, pc.t1, m)
+        phi, w, a, _j = pc.at(ts)
+        rho = COG_NODES_PER_PERIOD * 3 * n_cog * np.abs(w) / (2 * np.pi)
+        if eps is not None:
+            rho = np.maximum(rho, flip_density(plant, phi, w, a, eps))
+        out.append(graded_times(ts, rho, rho_base))
+    return out
+
+
+def _limit_peaks(inv, w, a, j) -> dict[str, float]:
+    return {"voltage": float(np.max(np.abs(inv.v))), "current": float(np.max(np.abs(inv.i))),
+            "acceleration": float(np.max(np.abs(a))), "jerk": float(np.max(np.abs(j))),
+            "rate": float(np.max(np.abs(w)))}
+
+
+def closed_form_profile(plant: SymbolicPlant, limits: Limits, pieces: list[Piece], status: str):
+    """The profile of a closed-form motion and its peaks, or None when it breaks a limit.
+
+    Returns ``(ClosedForm, Profile, peaks)``: the nodes with the real model's current and voltage,
+    the profile (``phi_ref`` the integral of its ``w_ref``), the largest ``|value|`` per limit
+    family over the nodes and the midpoints between them.
+    """
+    grids = motion_nodes(plant, limits, pieces)
+    ts, ph, ws, as_, js = [], [], [], [], []
+    mids = []
+    for k, (pc, tn) in enumerate(zip(pieces, grids)):
+        last = k == len(pieces) - 1
+        t_here = tn if last else tn[:-1]
+        if not last:
+            # the corner: a node just before it with this piece's jerk (the next piece's first node is the
+            # corner itself, with its jerk)
+            gap = min(CORNER_GAP, 0.25 * (tn[-1] - tn[-2]))
+            t_here = np.r_[t_here, tn[-1] - gap]
+        vals = pc.at(t_here)
+        for lst, v in zip((ts, ph, ws, as_, js), (t_here, *vals)):
+            lst.append(v)
+        mids.append(pc.at(0.5 * (tn[1:] + tn[:-1])))
+    t, phi, w, a, j = (np.concatenate(z) for z in (ts, ph, ws, as_, js))
+    inv = inverse_dynamics(plant, phi, w, a, j)
+    mp = [np.concatenate([m[q] for m in mids]) for q in range(4)]
+    inv_m = inverse_dynamics(plant, *mp)
+    if not (np.all(inv.ok) and np.all(inv_m.ok)):
+        return None
+    peaks = _limit_peaks(inv, w, a, j)
+    pk_m = _limit_peaks(inv_m, mp[1], mp[2], mp[3])
+    peaks = {n: max(peaks[n], pk_m[n]) for n in LIMIT_NAMES}
+    if any(peaks[n] > limits.value(n) * (1 + LIMIT_RTOL) for n in LIMIT_NAMES):
+        return None
+    cf = ClosedForm(t, np.vstack([phi, w, inv.i]), inv.v, a, j, float(t[-1] - t[0]), status)
+    prof = Profile(t, integrate_rate(t, w, a, phi[0]), w, a, inv.v)
+    return cf, prof, peaks
+

@@ -1,0 +1,155 @@
+"""Closed-form optima (profiles/closed_form.py): the S-curve and the quintic when they meet every limit.
+
+References, independent of the module:
+
+* the hand formulas of the kinematics (``T = dw/A + A/J``, the quintic smoothstep ``10 s^3 - 15 s^4 + 6 s^5``
+  and ``kinematics.quintic_to``), evaluated at the profile's nodes;
+* the OCP's own solution of the same request (``method="ocp"``): an optimiser over the model cannot beat a
+  proven optimum, and its discretised optimum lies within its discretisation of it;
+* the hand inverse dynamics of fmu/readme.md (``tests/_support/hand_inverse.py``) for the voltage step at a
+  jerk corner (``L J dj / kt``).
+
+The dense FMU replays of these profiles (limits between the nodes, through zero rate) are in
+test_replay.py, whose min-time and min-jerk cases take this path.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ratetable.errors import ConfigError
+from ratetable.profiles import Limits, dwell, min_jerk, min_time, sine
+from ratetable.profiles.closed_form import CORNER_GAP, quintic_pieces, scurve_pieces
+from ratetable.profiles.kinematics import quintic_to, scurve, smoothstep
+from ratetable.units import DEG
+
+from _support.hand_inverse import hand_inverse
+
+A_MAX, J_MAX = 1200 * DEG, 20000 * DEG  # the benchmark's limits
+
+
+@pytest.fixture(scope="module")
+def lim(plant):
+    return Limits.from_plant(plant, a_max=A_MAX, j_max=J_MAX)
+
+
+@pytest.fixture(scope="module")
+def P(plant):
+    return plant.params()
+
+
+def test_quintic_meets_its_six_end_values_and_the_hand_ramps():
+    w0, a0, j0, w1, a1, j1, T = 0.3, -2.0, 15.0, -0.4, 1.5, -4.0, 0.35
+    (pc,) = quintic_pieces(w0, a0, j0, w1, a1, j1, T, phi0=0.2)
+    ends = np.array(pc.at(np.array([0.0, T])))
+    np.testing.assert_allclose(ends[1:, 0], [w0, a0, j0], rtol=1e-12)
+    np.testing.assert_allclose(ends[1:, 1], [w1, a1, j1], rtol=1e-11)
+    # phi is the integral of w (trapezoid on a fine grid), a and j its derivatives (finite differences)
+    t = np.linspace(0.0, T, 20001)
+    phi, w, a, j = pc.at(t)
+    from scipy.integrate import cumulative_trapezoid
+
+    np.testing.assert_allclose(phi, 0.2 + cumulative_trapezoid(w, t, initial=0.0), atol=1e-10)
+    np.testing.assert_allclose(np.gradient(w, t)[1:-1], a[1:-1], atol=1e-6 * np.max(np.abs(a)))
+    np.testing.assert_allclose(np.gradient(a, t)[1:-1], j[1:-1], atol=1e-5 * np.max(np.abs(j)))
+    # the hand ramps: smoothstep (rest to rest) and quintic_to (rest to a1)
+    for ref, args in ((smoothstep(0.1, 2.0, 0.4, n=101), (0.1, 0.0, 0.0, 2.0, 0.0, 0.0, 0.4)),
+                      (quintic_to(0.1, 2.0, 3.0, 0.4, n=101), (0.1, 0.0, 0.0, 2.0, 3.0, 0.0, 0.4))):
+        got = quintic_pieces(*args)[0].at(ref.t)
+        for g, r in zip(got, (ref.phi, ref.w, ref.a, ref.j)):
+            np.testing.assert_allclose(g, r, rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.parametrize("dw", [4.0, -0.5])  # the acceleration limit reached, and not (jerk only)
+def test_scurve_pieces_are_the_hand_scurve(dw):
+    A, J = 20.0, 350.0
+    pieces = scurve_pieces(1.0, 1.0 + dw, A, J, phi0=0.3)
+    T = abs(dw) / A + A / J if abs(dw) >= A * A / J else 2 * np.sqrt(abs(dw) / J)
+    assert pieces[-1].t1 == pytest.approx(T, rel=1e-14)
+    assert len(pieces) == (3 if abs(dw) >= A * A / J else 2)
+    for pc in pieces:
+        t = np.linspace(pc.t0, pc.t1, 33)[1:-1]
+        ref = scurve(1.0, 1.0 + dw, A, J, t=t, phi0=0.3)
+        for g, r in zip(pc.at(t), (ref.phi, ref.w, ref.a, ref.j)):
+            np.testing.assert_allclose(g, r, rtol=1e-12, atol=1e-12)
+
+
+def test_min_time_where_the_scurve_reaches_the_bound_is_the_scurve(plant, P, lim):
+    """The bench's limits (1200 deg/s^2, 20000 deg/s^3) bind for 0 -> 200 deg/s: the S-curve, no OCP."""
+    w1 = 200 * DEG
+    res = min_time(plant, 0.0, w1, lim)
+    prof = res.profile
+    assert prof.meta["method"].startswith("closed form") and not res.ocp and res.iterations == 0
+    T_hand = w1 / A_MAX + A_MAX / J_MAX
+    assert prof.duration == pytest.approx(T_hand, rel=1e-13)
+    assert res.bounds[0] == pytest.approx(T_hand, rel=1e-13)
+    ref = scurve(0.0, w1, A_MAX, J_MAX, t=prof.t)
+    np.testing.assert_allclose(prof.w_ref, ref.w, rtol=0, atol=1e-12 * w1)
+    np.testing.assert_allclose(prof.a_ref, ref.a, rtol=0, atol=1e-9 * A_MAX)
+    # the limits it presses on are met exactly; the others with room
+    assert res.peaks["acceleration"] == pytest.approx(A_MAX, rel=1e-12)
+    assert res.peaks["jerk"] == pytest.approx(J_MAX, rel=1e-12)
+    assert res.peaks["current"] < lim.i_max and res.peaks["voltage"] < lim.v_max
+    # v_ff is the hand inverse dynamics of the S-curve at the nodes (the jerk of the phase each node is in)
+    j_nodes = np.r_[np.diff(prof.a_ref) / np.diff(prof.t), 0.0]
+    j_nodes[-1] = j_nodes[-2]
+    i_h, v_h = hand_inverse(P, prof.phi_ref, prof.w_ref, prof.a_ref, j_nodes)
+    np.testing.assert_allclose(prof.v_ff, v_h, rtol=1e-6, atol=1e-9)
+    # at each interior jerk corner two nodes CORNER_GAP apart carry the voltage step L J dj / kt
+    gaps = np.flatnonzero(np.isclose(np.diff(prof.t), CORNER_GAP, rtol=1e-6))
+    assert gaps.size == 2  # +J -> 0 and 0 -> -J
+    step = P["L"] * P["J"] * J_MAX / P["kt"]
+    for k in gaps:
+        assert abs(prof.v_ff[k + 1] - prof.v_ff[k]) == pytest.approx(step, rel=2e-2)
+
+
+def test_the_ocp_does_not_beat_the_closed_form_min_time(plant, lim):
+    """The OCP of the same request (its discretised optimum) is no faster than the proven optimum, and
+    slower by its discretisation only (measured 4e-5 to 1.3e-4)."""
+    w1 = -120 * DEG
+    closed = min_time(plant, 0.0, w1, lim, warm=False)
+    ocp = min_time(plant, 0.0, w1, lim, warm=False, method="ocp")
+    assert closed.profile.meta["method"].startswith("closed form") and ocp.profile.meta["method"] == "OCP"
+    T_c, T_o = closed.profile.duration, ocp.profile.duration
+    assert T_c <= T_o * (1 + 1e-9)
+    assert T_o <= T_c * (1 + 1e-3), (T_o / T_c - 1)
+
+
+def test_min_jerk_within_the_limits_is_the_quintic(plant, lim):
+    w1, T = 150 * DEG, 0.5
+    res = min_jerk(plant, 0.0, w1, T, lim)
+    prof = res.profile
+    assert prof.meta["method"].startswith("closed form") and not res.ocp
+    ref = smoothstep(0.0, w1, T, t=prof.t)
+    np.testing.assert_allclose(prof.w_ref, ref.w, rtol=0, atol=1e-12 * w1)
+    np.testing.assert_allclose(prof.a_ref, ref.a, rtol=0, atol=1e-12 * w1 / T)
+    # the OCP's discretised objective on the same request is the quintic's 720 dw^2 / T^5 within its
+    # discretisation (test_generate: 1 %), never markedly below the proven optimum
+    ocp = min_jerk(plant, 0.0, w1, T, lim, warm=False, method="ocp").ocp[-1]
+    snap2 = np.sum(np.diff(ocp.j) ** 2 / np.diff(ocp.t))
+    assert snap2 >= 0.99 * 720 * w1**2 / T**5
+
+
+def test_a_quintic_beyond_a_limit_goes_to_the_ocp(plant, lim):
+    """0 -> 300 deg/s in 0.4 s: the quintic peaks at 1.875 dw/T = 1406 deg/s^2 > 1200: the OCP, within the limit."""
+    res = min_jerk(plant, 0.0, 300 * DEG, 0.4, lim)
+    assert res.profile.meta["method"] == "OCP" and res.ocp[-1].success
+    assert res.peaks["acceleration"] <= A_MAX * (1 + 1e-6)
+
+
+def test_dwell_and_sine_ramps_take_the_closed_form(plant, lim):
+    d = dwell(plant, 100 * DEG, 0.2, lim, ramp=0.3)
+    assert not d.ocp and d.profile.w_ref[-1] == pytest.approx(100 * DEG, rel=1e-12)
+    s = sine(plant, 0.5, 2.0, 1, lim, ramp=0.25)
+    assert not s.ocp
+    t0 = float(s.profile.meta["sine_start"].split()[0])
+    tq = t0 + np.linspace(0.0, 0.5, 65)
+    np.testing.assert_allclose(s.profile(tq).w_ref, 0.5 * np.sin(2 * np.pi * 2.0 * (tq - t0)), atol=1e-6 * 0.5)
+
+
+def test_bad_method_is_refused(plant):
+    with pytest.raises(ConfigError, match="method must be one of auto, ocp"):
+        min_time(plant, 0.0, 1.0, method="fast")
+    with pytest.raises(ConfigError, match="'quick'"):
+        min_jerk(plant, 0.0, 1.0, 0.5, method="quick")
