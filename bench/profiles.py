@@ -3,7 +3,10 @@
 Target (issue 6, issue 20): under 0.5 s for 99 % of the solves after the first
 of each size, none above 1 s.  Each request goes through the public API (:func:`ratetable.profiles.
 min_time` / :func:`min_jerk`): limit checks, bounds, IPOPT, the limit check
-of the solution.  Printed per kind:
+of the solution.  Each kind is run twice on the same requests: ``method="auto"``, what a caller gets
+(the closed-form optimum where it meets every limit, :mod:`ratetable.profiles.closed_form`, else the
+OCP; how many took which path is printed), and ``method="ocp"``, every request through the OCP.
+Printed per kind and method:
 
 * the first solve of each problem size ``(N, substeps)``: it builds the NLP
   (about a second) and either loads its compiled solver from the cache
@@ -28,6 +31,7 @@ import time
 import numpy as np
 
 from ratetable.profiles import Limits, SymbolicPlant, min_jerk, min_time
+from ratetable.profiles.generate import METHODS
 from ratetable.profiles.ocp_cache import ENV_MODE, MODES, cache_dir
 from ratetable.units import DEG
 from _figures import figure  # noqa: E402  (bench/ is sys.path[0])
@@ -44,22 +48,26 @@ def requests(kind: str, n: int, rng) -> list[tuple]:
     return [(0.0, float(w), float(T)) for w, T in zip(w1, rng.uniform(0.4, 0.6, n))]
 
 
-def solve(plant, limits, kind, req, warm=True):
+def solve(plant, limits, kind, req, warm=True, method="auto"):
     if kind == "min-time":
-        return min_time(plant, *req, limits, warm=warm)
-    return min_jerk(plant, req[0], req[1], req[2], limits, warm=warm)
+        return min_time(plant, *req, limits, warm=warm, method=method)
+    return min_jerk(plant, req[0], req[1], req[2], limits, warm=warm, method=method)
 
 
-def run_kind(plant, limits, kind, reqs, n_cold):
+def run_kind(plant, limits, kind, reqs, n_cold, method):
     first, later = [], []
     sizes = set()
+    closed = 0
     for req in reqs:
         t0 = time.perf_counter()
-        res = solve(plant, limits, kind, req)
+        res = solve(plant, limits, kind, req, method=method)
         wall = time.perf_counter() - t0
-        size = (int(res.profile.meta["N"]), int(res.profile.meta["n_sub"]))
+        if res.ocp:
+            size = (int(res.profile.meta["N"]), int(res.profile.meta["n_sub"]))
+        else:  # closed form: no problem; its first call builds the helper maps
+            size, closed = ("closed form", 0), closed + 1
         row = (wall, res.solve_time, res.iterations, len(res.ocp))
-        src = "/".join(sorted({o.solver for o in res.ocp}))
+        src = "/".join(sorted({o.solver for o in res.ocp})) or "none"
         if size in sizes:
             later.append(row)
         else:
@@ -69,16 +77,22 @@ def run_kind(plant, limits, kind, reqs, n_cold):
     cold = []
     for req in reqs[-n_cold:]:
         t0 = time.perf_counter()
-        res = solve(plant, limits, kind, req, warm=False)
+        res = solve(plant, limits, kind, req, warm=False, method=method)
         cold.append((time.perf_counter() - t0, res.solve_time, res.iterations))
-    return first, np.array(later), np.array(cold)
+    return first, np.array(later), np.array(cold), closed
 
 
-def report(kind, first, later, cold) -> None:
-    print(f"\n{kind}: {len(first) + len(later)} solves, {len(first)} problem sizes")
+def report(kind, first, later, cold, closed, method) -> None:
+    name = f"{kind} ({method})"
+    print(f"\n{name}: {len(first) + len(later)} solves, {len(first)} problem sizes; {closed} in closed form, "
+          f"{len(first) + len(later) - closed} by the OCP")
+    kind = name
     for (size, n_sub), wall, ip, it, ns, src in first:
-        print(f"  first solve, N = {size:>5}, {n_sub} substeps: {wall:6.2f} s (IPOPT {ip:.2f} s, {it} iterations; "
-              f"solver: {src})")
+        where = "closed form" if size == "closed form" else f"N = {size:>5}, {n_sub} substeps"
+        print(f"  first solve, {where}: {wall:6.2f} s (IPOPT {ip:.2f} s, {it} iterations; solver: {src})")
+    if not len(later):
+        print("  no later solves (every request was the first of its size)")
+        return
     w, ip, it, ns = later.T
     print(f"  later solves ({len(later)}): wall mean {w.mean():.3f} s, median {np.median(w):.3f} s, "
           f"p95 {np.percentile(w, 95):.3f} s, p99 {np.percentile(w, 99):.3f} s, max {w.max():.3f} s")
@@ -92,6 +106,7 @@ def report(kind, first, later, cold) -> None:
     figure(f"profiles {kind}: later solves p50 / p99 / max",
            f"{np.median(w):.3f} / {np.percentile(w, 99):.3f} / {w.max():.3f}", "s", target="p99 < 0.5, max < 1",
            met=bool(np.percentile(w, 99) < 0.5 and w.max() < 1.0))
+    print(f"    outside IPOPT: mean {np.mean(w - ip):.3f} s, p99 {np.percentile(w - ip, 99):.3f} s")
     figure(f"profiles {kind}: first solve (largest size)", round(max(r[1] for r in first), 2), "s",
            note="solver " + "/".join(sorted({r[-1] for r in first})))
     cw, cip, cit = cold.T
@@ -106,6 +121,8 @@ def main(argv=None) -> int:
     ap.add_argument("--n", type=int, default=200, help="solves per kind (default 200)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--cold", type=int, default=10, help="requests re-solved cold as the baseline")
+    ap.add_argument("--method", choices=("both",) + METHODS, default="both",
+                    help="auto (closed form where it is the optimum), ocp (always the OCP) or both (default)")
     ap.add_argument("--compile", choices=MODES, default="wait",
                     help="RATETABLE_OCP_COMPILE for this run (default wait: the first solve of a size compiles)")
     args = ap.parse_args(argv)
@@ -117,9 +134,12 @@ def main(argv=None) -> int:
           f"{', '.join(f'{x:.1f}' for x in os.getloadavg())}; compiled solvers: {cache_dir()} "
           f"({args.compile})")
     t_all = time.perf_counter()
+    methods = METHODS if args.method == "both" else (args.method,)
     for kind in ("min-time", "min-jerk"):
-        first, later, cold = run_kind(plant, limits, kind, requests(kind, args.n, rng), min(args.cold, args.n))
-        report(kind, first, later, cold)
+        reqs = requests(kind, args.n, rng)
+        for method in methods:
+            first, later, cold, closed = run_kind(plant, limits, kind, reqs, min(args.cold, args.n), method)
+            report(kind, first, later, cold, closed, method)
     print(f"\ntotal {time.perf_counter() - t_all:.1f} s; load average now "
           f"{', '.join(f'{x:.1f}' for x in os.getloadavg())}")
     return 0

@@ -38,3 +38,20 @@ def test_missing_option_and_infeasible_request_exit_2(tmp_path, capsys):
     assert main(["profile", "--kind", "dwell", "--rate", "1", "--duration", "1", "--param", "Jx=1",
                  "--out", str(out)]) == 2
     assert "unknown model parameter 'Jx'" in capsys.readouterr().err
+
+
+def test_method_chooses_the_closed_form_or_the_ocp(tmp_path, capsys):
+    """0 -> 100 deg/s in 0.5 s meets every limit as the quintic: closed form by default, the OCP with
+    --method ocp; the two profiles' rates agree within the OCP's discretisation (0.1 % of the change)."""
+    closed, ocp = tmp_path / "closed.csv", tmp_path / "ocp.csv"
+    argv = ["profile", "--kind", "min-jerk", "--to", "100", "--time", "0.5", "--no-progress"]
+    assert main(argv + ["--out", str(closed)]) == 0
+    text = capsys.readouterr().out
+    assert "closed form: the quintic" in text and "no OCP solved" in text and "IPOPT" not in text
+    assert main(argv + ["--out", str(ocp), "--method", "ocp"]) == 0
+    text = capsys.readouterr().out
+    assert "IPOPT" in text and "iterations" in text
+    a, b = Profile.from_csv(closed), Profile.from_csv(ocp)
+    assert a.meta["method"].startswith("closed form") and b.meta["method"] == "OCP"
+    t = np.linspace(0.0, 0.5, 101)
+    assert np.max(np.abs(a(t).w_ref - b(t).w_ref)) < 1e-3 * 100 * DEG

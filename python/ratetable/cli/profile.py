@@ -30,6 +30,9 @@ def register(sub) -> None:
     p.add_argument("--plot", default=None, metavar="PNG", help="also plot rate, acceleration and voltage")
     p.add_argument("--force", action="store_true", help="overwrite an existing --out / --plot file")
     p.add_argument("--no-progress", action="store_true", help="no elapsed-time line while IPOPT solves")
+    p.add_argument("--method", choices=("auto", "ocp"), default="auto",
+                   help="auto (default): the closed-form optimum (S-curve, quintic) when it meets every limit, "
+                        "else the OCP; ocp: always the OCP")
     g = p.add_argument_group("motion (deg/s)")
     g.add_argument("--from", dest="w0", type=float, default=0.0, help="start rate [deg/s] (default 0)")
     g.add_argument("--to", dest="w1", type=float, default=None, help="target rate [deg/s] (min-time, min-jerk)")
@@ -102,16 +105,16 @@ def build(args):
     w0 = dps_to_rads(args.w0)
     if args.kind == "min-time":
         _need(args, "w1")
-        return min_time(plant, w0, dps_to_rads(args.w1), limits)
+        return min_time(plant, w0, dps_to_rads(args.w1), limits, method=args.method)
     if args.kind == "min-jerk":
         _need(args, "w1", "time")
-        return min_jerk(plant, w0, dps_to_rads(args.w1), args.time, limits)
+        return min_jerk(plant, w0, dps_to_rads(args.w1), args.time, limits, method=args.method)
     if args.kind == "dwell":
         _need(args, "rate", "duration")
-        return dwell(plant, dps_to_rads(args.rate), args.duration, limits, w0=w0, ramp=args.ramp)
+        return dwell(plant, dps_to_rads(args.rate), args.duration, limits, w0=w0, ramp=args.ramp, method=args.method)
     _need(args, "amplitude", "frequency")
     return sine(plant, dps_to_rads(args.amplitude), args.frequency, args.cycles, limits,
-                offset=dps_to_rads(args.offset), ramp=args.ramp)
+                offset=dps_to_rads(args.offset), ramp=args.ramp, method=args.method)
 
 
 _EDGE = {"voltage": ("V", 1.0), "current": ("A", 1.0), "acceleration": ("deg/s2", DEG),
@@ -153,8 +156,12 @@ def summary(res, wall: float) -> str:
             line += (f" (the optimum is {100 * (lo - prof.duration) / lo:.2g} % below the bound: "
                      f"limits are enforced at the nodes)")
         lines.append(line)
-    lines.append(f"  IPOPT {res.iterations} iterations, {res.solve_time:.3f} s ({len(res.ocp)} solve(s)); "
-                 f"wall {wall:.2f} s")
+    if res.ocp:
+        lines.append(f"  IPOPT {res.iterations} iterations, {res.solve_time:.3f} s ({len(res.ocp)} solve(s)); "
+                     f"wall {wall:.2f} s")
+    else:
+        how = prof.meta.get("method", "prescribed motion")
+        lines.append(f"  {how}: no OCP solved; wall {wall:.2f} s")
     return "\n".join(lines)
 
 

@@ -27,13 +27,14 @@ Nodes (:func:`motion_nodes`)
 ----------------------------
 Per piece of the motion (between the S-curve's jerk corners), graded with the density
 ``max(rho_base, rho_cog, rho_flip)`` [nodes/s]: ``rho_base = NODES_PER_TAU / (L/R)`` (the OCP's
-spacing is ``<= L/R``); ``rho_cog`` gives :data:`~ratetable.profiles.generate.COG_NODES_PER_PERIOD`
-nodes per period of the highest cogging harmonic at the local rate (the dwell's rule);
+spacing is ``<= L/R``); ``rho_cog`` gives :data:`COG_NODES_PER_PERIOD` nodes per period of the highest
+cogging harmonic at the local rate (the dwell's rule, with fewer nodes);
 ``rho_flip`` resolves the friction flip where the rate crosses zero
 (:func:`~ratetable.profiles.refine.flip_density`, the sinusoid's rule).  At an interior jerk corner
 the voltage steps (``L J dj / kt``: 0.23 V for the default table at 20000 deg/s^3), so the corner
 gets two nodes :data:`CORNER_GAP` apart, the first with the jerk before it, the second with the
-jerk after.  Every limit is checked at the nodes and at the midpoints between them.
+jerk after.  Every limit is checked at the nodes, and at the midpoints between them where a node
+is near the current or voltage limit (:data:`NEAR_LIMIT`).
 """
 
 from __future__ import annotations
@@ -43,6 +44,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ratetable.profiles.flip import LOW_SPEED_SCALES
 from ratetable.profiles.inverse import inverse_dynamics
 from ratetable.profiles.kinematics import _phases
 from ratetable.profiles.limits import LIMIT_NAMES, Limits
@@ -57,12 +59,23 @@ __all__ = ["ClosedForm", "NODES_PER_TAU", "CORNER_GAP", "scurve_pieces", "quinti
 NODES_PER_TAU = 2.0
 #: Gap [s] between the two nodes of an interior jerk corner (where the voltage steps).
 CORNER_GAP = 1e-6
-#: Samples per base node spacing at which the node density is evaluated.
-SAMPLES = 16
+#: Samples per base node spacing at which the node density is evaluated: few away from zero rate, many
+#: where the friction flips (``|w|`` within :data:`FLIP_ZONE` times the model's low-speed scales).
+SAMPLES, SAMPLES_FLIP = 2, 16
+#: Half-width of the zone around zero rate sampled densely, in the largest of the model's low-speed friction
+#: scales (:data:`ratetable.profiles.flip.LOW_SPEED_SCALES`; beyond 50 of them the flip's density is 0 to
+#: double precision for the tanh and Stribeck terms).
+FLIP_ZONE = 50.0
 #: Relative tolerance on the limits (as :data:`ratetable.profiles.generate.LIMIT_RTOL`).
 LIMIT_RTOL = 1e-6
-#: Nodes per period of the highest cogging harmonic (as the dwell's).
-COG_NODES_PER_PERIOD = 64
+#: Nodes per period of the highest cogging harmonic.  Fewer than a dwell's 64: over a transition the
+#: cogging torque (5 mN.m for the default table) is a ripple on the torque the motion needs, and 16 nodes
+#: hold its feed-forward to ``(2 pi/16)^2/8`` = 2 % of its ~6 mV.
+COG_NODES_PER_PERIOD = 16
+#: Between nodes the limits are also checked at the midpoints of the intervals where a node's current or
+#: voltage is within this fraction of its limit (elsewhere the smooth motion cannot reach it in half a node
+#: spacing).
+NEAR_LIMIT = 0.99
 
 
 @dataclass(frozen=True)
@@ -142,10 +155,21 @@ def motion_nodes(plant: SymbolicPlant, limits: Limits, pieces: list[Piece]) -> l
     rho_base = NODES_PER_TAU / tau_e
     n_cog = plant.param("N_cog") if "N_cog" in plant.p_names else 0.0
     eps = jerk_tolerance(limits, 1.0 / rho_base)
+    scales = [plant.param(n) for n in LOW_SPEED_SCALES if n in plant.p_names]
+    zone = FLIP_ZONE * max(scales) if scales else math.inf
     out = []
     for pc in pieces:
         m = max(2, math.ceil((pc.t1 - pc.t0) * rho_base * SAMPLES) + 1)
         ts = np.linspace(pc.t0, pc.t1, m)
+        if eps is not None:
+            # densely where the rate is near zero (intervals of the coarse samples with an end in the zone)
+            wc = pc.at(ts)[1]
+            near = np.abs(wc) <= zone
+            iv = np.flatnonzero(near[:-1] | near[1:] | (np.sign(wc[:-1]) != np.sign(wc[1:])))
+            if iv.size:
+                k = SAMPLES_FLIP // SAMPLES
+                fine = (ts[iv, None] + (ts[iv + 1] - ts[iv])[:, None] * (np.arange(1, k) / k)[None, :]).ravel()
+                ts = np.union1d(ts, fine)
         phi, w, a, _j = pc.at(ts)
         rho = COG_NODES_PER_PERIOD * 3 * n_cog * np.abs(w) / (2 * np.pi)
         if eps is not None:
@@ -169,7 +193,6 @@ def closed_form_profile(plant: SymbolicPlant, limits: Limits, pieces: list[Piece
     """
     grids = motion_nodes(plant, limits, pieces)
     ts, ph, ws, as_, js = [], [], [], [], []
-    mids = []
     for k, (pc, tn) in enumerate(zip(pieces, grids)):
         last = k == len(pieces) - 1
         t_here = tn if last else tn[:-1]
@@ -181,16 +204,25 @@ def closed_form_profile(plant: SymbolicPlant, limits: Limits, pieces: list[Piece
         vals = pc.at(t_here)
         for lst, v in zip((ts, ph, ws, as_, js), (t_here, *vals)):
             lst.append(v)
-        mids.append(pc.at(0.5 * (tn[1:] + tn[:-1])))
     t, phi, w, a, j = (np.concatenate(z) for z in (ts, ph, ws, as_, js))
     inv = inverse_dynamics(plant, phi, w, a, j)
-    mp = [np.concatenate([m[q] for m in mids]) for q in range(4)]
-    inv_m = inverse_dynamics(plant, *mp)
-    if not (np.all(inv.ok) and np.all(inv_m.ok)):
+    if not np.all(inv.ok):
         return None
     peaks = _limit_peaks(inv, w, a, j)
-    pk_m = _limit_peaks(inv_m, mp[1], mp[2], mp[3])
-    peaks = {n: max(peaks[n], pk_m[n]) for n in LIMIT_NAMES}
+    # the midpoints of the intervals next to a node near the current or voltage limit
+    close = (np.abs(inv.i) > NEAR_LIMIT * limits.i_max) | (np.abs(inv.v) > NEAR_LIMIT * limits.v_max)
+    if close.any():
+        tm = 0.5 * (t[1:] + t[:-1])[close[1:] | close[:-1]]
+        mp = [np.empty(tm.size) for _ in range(4)]
+        for pc in pieces:
+            sel = (tm >= pc.t0) & (tm <= pc.t1)
+            for q, v in enumerate(pc.at(tm[sel])):
+                mp[q][sel] = v
+        inv_m = inverse_dynamics(plant, *mp)
+        if not np.all(inv_m.ok):
+            return None
+        pk_m = _limit_peaks(inv_m, mp[1], mp[2], mp[3])
+        peaks = {n: max(peaks[n], pk_m[n]) for n in LIMIT_NAMES}
     if any(peaks[n] > limits.value(n) * (1 + LIMIT_RTOL) for n in LIMIT_NAMES):
         return None
     cf = ClosedForm(t, np.vstack([phi, w, inv.i]), inv.v, a, j, float(t[-1] - t[0]), status)
