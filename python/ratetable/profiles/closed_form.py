@@ -189,7 +189,7 @@ def closed_form_profile(plant: SymbolicPlant, limits: Limits, pieces: list[Piece
 
     Returns ``(ClosedForm, Profile, peaks)``: the nodes with the real model's current and voltage,
     the profile (``phi_ref`` the integral of its ``w_ref``), the largest ``|value|`` per limit
-    family over the nodes and the midpoints between them.
+    family over the nodes and the midpoints next to a node near the current or voltage limit.
     """
     grids = motion_nodes(plant, limits, pieces)
     ts, ph, ws, as_, js = [], [], [], [], []

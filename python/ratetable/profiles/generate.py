@@ -381,10 +381,9 @@ def min_time(plant: SymbolicPlant, w0: float, w1: float, limits: Limits | None =
     bb, _inv_bb = feasible_scurve(plant, limits, w0, w1, phi0)
     T_bb = bb.duration
     if method == "auto" and N is None and T_bb <= T_lb * (1 + 1e-12):
-        # the S-curve reaches the lower bound: nothing is faster (closed_form)
-        A = float(np.max(np.abs(bb.a)))
-        J = limits.j_max if math.isfinite(limits.j_max) else float(np.max(np.abs(bb.j)))
-        got = cf.closed_form_profile(plant, limits, cf.scurve_pieces(w0, w1, A, J, phi0),
+        # the S-curve reaches the lower bound: nothing is faster (closed_form); its limits are the bound's
+        A = min(limits.a_max, current_limited_acceleration(plant, limits, w0, w1)[0])
+        got = cf.closed_form_profile(plant, limits, cf.scurve_pieces(w0, w1, A, limits.j_max, phi0),
                                      "closed form: the S-curve reaches the lower bound")
         if got is not None:
             shape, prof, peaks = got
