@@ -56,14 +56,28 @@ def test_ctrl_c_inside_ipopt_is_an_interrupt_not_a_solver_failure(tmp_path, monk
 
 def test_real_sigint_to_a_running_command(tmp_path):
     """A real Ctrl-C (SIGINT to the process group) during a long validate-fusion: 130, no traceback."""
+    import select
+
     code = "import sys; from ratetable.cli import main; sys.exit(main())"
-    p = subprocess.Popen([sys.executable, "-c", code, "validate-fusion", "--samples", "200000", "--no-progress",
+    p = subprocess.Popen([sys.executable, "-c", code, "validate-fusion", "--samples", "200000",
                           "--out", str(tmp_path / "v.md")],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
-    time.sleep(6.0)  # imports and the first conditions; the whole run takes minutes
-    assert p.poll() is None, p.communicate()
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+    # the progress bar's first output on stderr: the command runs (its imports done, its handler set;
+    # a fixed sleep sent the SIGINT during the imports on a loaded machine); at most 120 s
+    first = b""
+    deadline = time.monotonic() + 120.0
+    while b"validate-fusion" not in first and time.monotonic() < deadline:
+        ready, _, _ = select.select([p.stderr], [], [], 1.0)
+        if ready:
+            chunk = os.read(p.stderr.fileno(), 4096)
+            if not chunk:
+                break
+            first += chunk
+    assert b"validate-fusion" in first and p.poll() is None, (first, p.poll())
+    time.sleep(1.0)  # into the first conditions; the whole run takes minutes
     os.killpg(p.pid, signal.SIGINT)
-    out, err = p.communicate(timeout=60)
+    out, rest = p.communicate(timeout=60)
+    err = (first + rest).decode()
     assert p.returncode == 130, err
     assert "ratetable validate-fusion: interrupted" in err
     assert "Traceback" not in err and not (tmp_path / "v.md").exists()
