@@ -4,8 +4,8 @@ References, independent of the module:
 
 * the hand formulas of the kinematics (``T = dw/A + A/J``, the quintic smoothstep ``10 s^3 - 15 s^4 + 6 s^5``
   and ``kinematics.quintic_to``), evaluated at the profile's nodes;
-* the OCP's own solution of the same request (``method="ocp"``): an optimiser over the model cannot beat a
-  proven optimum, and its discretised optimum lies within its discretisation of it;
+* the OCP's own solution of the same request (``method="ocp"``): an optimiser over the model, whose
+  discretised optimum lies within its discretisation of the proven one;
 * the hand inverse dynamics of fmu/readme.md (``tests/_support/hand_inverse.py``) for the voltage step at a
   jerk corner (``L J dj / kt``).
 
@@ -104,16 +104,19 @@ def test_min_time_where_the_scurve_reaches_the_bound_is_the_scurve(plant, P, lim
         assert abs(prof.v_ff[k + 1] - prof.v_ff[k]) == pytest.approx(step, rel=2e-2)
 
 
-def test_the_ocp_does_not_beat_the_closed_form_min_time(plant, lim):
-    """The OCP of the same request (its discretised optimum) is no faster than the proven optimum, and
-    slower by its discretisation only (measured 4e-5 to 1.3e-4)."""
+def test_the_ocp_of_the_same_request_differs_by_its_discretisation_only(plant, lim):
+    """The closed form's time is the lower bound itself; the OCP of the same request (its discretised
+    optimum: limits at nodes and substeps, ROS2 steps) lands within its discretisation of it.  Measured:
+    4e-5 to 1.3e-4 slower from rest; on a random request through zero rate once 4.6e-6 *faster* (the
+    integrator's error lets the discrete problem gain what the continuous one cannot), so the test allows
+    1e-3 either way rather than claiming the OCP is never faster."""
     w1 = -120 * DEG
     closed = min_time(plant, 0.0, w1, lim, warm=False)
     ocp = min_time(plant, 0.0, w1, lim, warm=False, method="ocp")
     assert closed.profile.meta["method"].startswith("closed form") and ocp.profile.meta["method"] == "OCP"
     T_c, T_o = closed.profile.duration, ocp.profile.duration
-    assert T_c <= T_o * (1 + 1e-9)
-    assert T_o <= T_c * (1 + 1e-3), (T_o / T_c - 1)
+    assert T_c == pytest.approx(closed.bounds[0], rel=1e-13)
+    assert abs(T_o / T_c - 1) <= 1e-3, (T_o / T_c - 1)
 
 
 def test_min_jerk_within_the_limits_is_the_quintic(plant, lim):
