@@ -20,7 +20,7 @@ import pytest
 
 from ratetable.errors import ConfigError
 from ratetable.profiles import Limits, dwell, min_jerk, min_time, sine
-from ratetable.profiles.closed_form import CORNER_GAP, quintic_pieces, scurve_pieces
+from ratetable.profiles.closed_form import CORNER_GAP, plateau_pieces, quintic_pieces, scurve_pieces
 from ratetable.profiles.kinematics import quintic_to, scurve, smoothstep
 from ratetable.units import DEG
 
@@ -134,11 +134,65 @@ def test_min_jerk_within_the_limits_is_the_quintic(plant, lim):
     assert snap2 >= 0.99 * 720 * w1**2 / T**5
 
 
-def test_a_quintic_beyond_a_limit_goes_to_the_ocp(plant, lim):
-    """0 -> 300 deg/s in 0.4 s: the quintic peaks at 1.875 dw/T = 1406 deg/s^2 > 1200: the OCP, within the limit."""
-    res = min_jerk(plant, 0.0, 300 * DEG, 0.4, lim)
+def _sampled(pieces, n=4001):
+    return [np.concatenate([np.asarray(pc.at(np.linspace(pc.t0, pc.t1, n))[q]) for pc in pieces]) for q in range(4)]
+
+
+@pytest.mark.parametrize("dw, T", [(5.236, 0.4), (5.236, 0.4386), (-4.9, 0.41)])
+def test_plateau_meets_its_conditions(dw, T):
+    """The acceleration-limited min-jerk motion: rest to rest, |a| <= A touched (a boundary arc for
+    r = |dw|/(A T) >= 0.6, a point at T/2 below), a, j, dj/dt continuous at the joins, and for the
+    boundary arc the hand cost 2 A^2/tau^3 int_0^1 (12 - 48 y + 36 y^2)^2 dy = 38.4 A^2 / tau^3."""
+    A = A_MAX
+    pieces = plateau_pieces(0.3, 0.3 + dw, T, A, phi0=0.1)
+    phi, w, a, j = _sampled(pieces)
+    assert w[0] == pytest.approx(0.3, abs=1e-15) and w[-1] == pytest.approx(0.3 + dw, rel=1e-12)
+    for v in (a[0], a[-1], j[0], j[-1]):
+        assert abs(v) < 1e-9 * A
+    assert np.max(np.abs(a)) == pytest.approx(A, rel=1e-12)
+    assert np.all(np.abs(a) <= A * (1 + 1e-12))
+    r = abs(dw) / (A * T)
+    assert (len(pieces) == 3) == (r > 0.6)
+    for p, q in zip(pieces[:-1], pieces[1:]):
+        left = [x[0] for x in p.at(np.array([p.t1]))]
+        right = [x[0] for x in q.at(np.array([q.t0]))]
+        np.testing.assert_allclose(left, right, rtol=1e-12, atol=1e-12)
+    if r > 0.6:
+        tau = pieces[0].t1
+        assert tau == pytest.approx(1.25 * (T - abs(dw) / A), rel=1e-12)
+        # int (dj/dt)^2 dt over the rises: dj/dt is the third derivative of the rate polynomial
+        P = np.polynomial.polynomial
+        cost = 0.0
+        for pc in (pieces[0], pieces[-1]):
+            d3 = P.polyder(np.asarray(pc.c), 3)
+            cost += P.polyval(pc.t1 - pc.t0, P.polyint(P.polymul(d3, d3)))
+        assert cost == pytest.approx(38.4 * A**2 / tau**3, rel=1e-9)
+    assert plateau_pieces(0.0, 1.0, 1.0, A) is None  # the quintic is within the limit: nothing to do
+    assert plateau_pieces(0.0, A * T, T, A) is None  # no motion fits
+
+
+def test_an_acceleration_limited_min_jerk_is_the_plateau_and_the_ocp_agrees(plant, lim):
+    """0 -> 300 deg/s in 0.4 s: the quintic would peak at 1.875 dw/T = 1406 deg/s^2 > 1200.  The closed form
+    presses on the limit; the OCP's solution (its discretisation) lies within 1e-3 of the change from it,
+    and its discretised cost is not below 0.99 x the closed form's."""
+    w1, T = 300 * DEG, 0.4
+    res = min_jerk(plant, 0.0, w1, T, lim)
+    assert res.profile.meta["method"] == "closed form: quintic rises to the acceleration limit" and not res.ocp
+    assert res.peaks["acceleration"] == pytest.approx(A_MAX, rel=1e-9)
+    ocp = min_jerk(plant, 0.0, w1, T, lim, warm=False, method="ocp")
+    tq = np.linspace(0.0, T, 801)
+    assert np.max(np.abs(res.profile(tq).w_ref - ocp.profile(tq).w_ref)) < 1e-3 * w1
+    tau = 1.25 * (T - w1 / A_MAX)
+    o = ocp.ocp[-1]
+    assert np.sum(np.diff(o.j) ** 2 / np.diff(o.t)) >= 0.99 * 38.4 * A_MAX**2 / tau**3
+
+
+def test_a_closed_form_beyond_a_limit_goes_to_the_ocp(plant):
+    """The same request with a jerk limit of 9000 deg/s^3: the plateau needs 11380 deg/s^3, so the OCP."""
+    tight = Limits.from_plant(plant, a_max=A_MAX, j_max=9000 * DEG)
+    res = min_jerk(plant, 0.0, 300 * DEG, 0.4, tight)
     assert res.profile.meta["method"] == "OCP" and res.ocp[-1].success
-    assert res.peaks["acceleration"] <= A_MAX * (1 + 1e-6)
+    assert res.peaks["jerk"] <= tight.j_max * (1 + 1e-6)
 
 
 def test_dwell_and_sine_ramps_take_the_closed_form(plant, lim):

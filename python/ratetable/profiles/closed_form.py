@@ -52,8 +52,8 @@ from ratetable.profiles.profile import Profile, integrate_rate
 from ratetable.profiles.refine import flip_density, graded_times, jerk_tolerance
 from ratetable.profiles.symbolic import SymbolicPlant
 
-__all__ = ["ClosedForm", "NODES_PER_TAU", "CORNER_GAP", "scurve_pieces", "quintic_pieces", "motion_nodes",
-           "closed_form_profile"]
+__all__ = ["ClosedForm", "NODES_PER_TAU", "CORNER_GAP", "scurve_pieces", "quintic_pieces", "plateau_pieces",
+           "motion_nodes", "closed_form_profile"]
 
 #: Base node density: nodes per electrical time constant L/R.
 NODES_PER_TAU = 2.0
@@ -147,6 +147,45 @@ def quintic_pieces(w0: float, a0: float, j0: float, w1: float, a1: float, j1: fl
     r = np.array([w1 - (c0 + c1 * T + c2 * T**2), a1 - (c1 + 2 * c2 * T), j1 - 2 * c2])
     c3, c4, c5 = np.linalg.solve(M, r)
     return [Piece(0.0, float(T), float(phi0), (c0, c1, c2, float(c3), float(c4), float(c5)))]
+
+
+def plateau_pieces(w0: float, w1: float, T: float, a_max: float, phi0: float = 0.0) -> list[Piece] | None:
+    """The least ``int (dj/dt)^2 dt`` rest-to-rest change ``w0 -> w1`` in ``T`` under ``|a| <= a_max`` alone,
+    when that limit binds (the quintic's peak ``1.875 |dw| / T`` is above it); None when it does not bind
+    or no motion fits (``|dw| >= a_max T``).
+
+    The problem in ``a(t)`` is convex (``int (a'')^2`` with ``a = a' = 0`` at both ends, ``int a = dw``,
+    ``a <= A``), so its KKT point is the unique optimum: off the limit ``a'''' = lambda`` (a quartic), on it
+    ``a = A``, and ``a, a', a''`` continuous where they meet (the obstacle problem of a beam; ``a'''`` may
+    jump there, by a non-negative point multiplier).  With ``r = |dw| / (A T)``:
+
+    * ``r >= 0.6``: a quartic rise over ``tau = 1.25 (T - |dw|/A)`` to ``A`` with ``a' = a'' = 0`` there
+      (``a = A (6 y^2 - 8 y^3 + 3 y^4)``, ``y = t/tau``, covering ``0.6 A tau``), ``A`` held, its mirror image;
+    * ``8/15 < r < 0.6``: two quartic halves that touch ``A`` at ``T/2`` (``a = A``, ``a' = 0``), ``dw/2`` each;
+
+    each quartic rise is the quintic rate through its six end values (:func:`quintic_pieces`).
+    """
+    dw = w1 - w0
+    s = 1.0 if dw >= 0 else -1.0
+    A = float(a_max)
+    if not (math.isfinite(A) and A > 0 and T > 0):
+        return None
+    r = abs(dw) / (A * T)
+    if not (8.0 / 15.0 < r < 1.0):
+        return None
+    tau = min(0.5 * T, 1.25 * (T - abs(dw) / A))
+    w_a = w0 + s * (0.6 * A * tau if tau < 0.5 * T else 0.5 * abs(dw))
+    rise = quintic_pieces(w0, 0.0, 0.0, w_a, s * A, 0.0, tau, phi0)[0]
+    phi_a, _ = rise.end()
+    pieces = [rise]
+    w_b, phi_b = w_a, phi_a
+    hold = T - 2 * tau
+    if hold > 0:
+        pieces.append(Piece(tau, tau + hold, phi_a, (w_a, s * A)))
+        phi_b, w_b = pieces[-1].end()
+    fall = quintic_pieces(w_b, s * A, 0.0, w1, 0.0, 0.0, tau, phi_b)[0]
+    pieces.append(Piece(T - tau, T, fall.phi0, fall.c))
+    return pieces
 
 
 def motion_nodes(plant: SymbolicPlant, limits: Limits, pieces: list[Piece]) -> list[np.ndarray]:

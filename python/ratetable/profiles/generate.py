@@ -445,6 +445,14 @@ def _min_jerk_ocp(plant, limits, x0, j0, term, T, N, what, warm, key, guess_tr, 
         got = cf.closed_form_profile(plant, limits, cf.quintic_pieces(float(x0[1]), a0, float(j0), *map(float, term),
                                                                       float(T), float(x0[0])),
                                      "closed form: the quintic through the end values")
+        rest_to_rest = (abs(a0) <= 1e-12 * max(1.0, limits.a_max if math.isfinite(limits.a_max) else 1.0)
+                        and j0 == 0.0 and term[1] == 0.0 and term[2] == 0.0)
+        if got is None and rest_to_rest:
+            # the quintic breaks a limit: if it is the acceleration's, the optimum under it alone
+            plateau = cf.plateau_pieces(float(x0[1]), float(term[0]), float(T), limits.a_max, float(x0[0]))
+            if plateau is not None:
+                got = cf.closed_form_profile(plant, limits, plateau,
+                                             "closed form: quintic rises to the acceleration limit")
         if got is not None:
             shape, prof, peaks = got
             return shape, [], 0, None, prof, peaks
