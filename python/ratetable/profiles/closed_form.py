@@ -14,7 +14,10 @@ constraints on the *motion* are the limits.  Two of the kinds then have a known 
 * **minimum jerk.** ``int (dj/dt)^2 dt`` with the rate, acceleration and jerk given at both
   ends is least for the quintic rate polynomial through those six values (calculus of
   variations: ``w^(6) = 0``).  When that quintic meets every limit along its motion, it is the
-  optimum of the limited problem too, whose feasible motions are a subset.
+  optimum of the limited problem too, whose feasible motions are a subset.  When only the
+  acceleration limit stops the quintic (rest to rest), the optimum under that limit alone is known
+  too (:func:`plateau_pieces`: quintic rises to ``a_max``, held, or touched at mid-time), and is
+  used when it meets every other limit.
 
 Then no OCP is solved: the motion is evaluated in closed form on nodes that resolve what a
 ``v_ff`` linear between nodes must carry, and ``v_ff`` is the real model's inverse dynamics
