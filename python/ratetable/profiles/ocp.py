@@ -66,6 +66,7 @@ import numpy as np
 
 from ratetable.profiles.limits import LIMIT_NAMES, Limits
 from ratetable.profiles.ocp_cache import get_solver
+from ratetable.profiles.ocp_derivatives import Element, derivative_functions
 from ratetable.profiles.symbolic import SymbolicPlant
 
 __all__ = ["ShootingProblem", "OcpResult", "get_problem", "SUBSTEPS_PER_TAU", "substeps_for",
@@ -306,7 +307,105 @@ class ShootingProblem:
             self.lbx[-1] = 1e-3
         self.ng = int(self.lbg.size)
         self.outputs = ca.Function("outputs", [w, p], [X, V, T, A, Jk, sub])
-        self.solver = get_solver(self.nlp, {**IPOPT_OPTIONS, **WARM_OPTIONS})
+        self.derivatives = derivative_functions(self._elements(plant), w.shape[0], self.ng, p.shape[0])
+        self.solver = get_solver(self.nlp, {**IPOPT_OPTIONS, **WARM_OPTIONS}, self.derivatives)
+
+    def _elements(self, plant: SymbolicPlant) -> list[Element]:
+        """The NLP of :meth:`_build` as elements (:mod:`ratetable.profiles.ocp_derivatives`): the same rows.
+
+        Element types: ``interval`` ``k`` (continuity, the interior substep points' limits, the slope
+        ``dA/h``, the objective's share), ``node`` ``k`` (the node limits), ``diff2`` ``k`` (the second
+        divided difference of the rate) and ``boundary`` (the end conditions; the objective ``Ts``).  Each
+        takes the scaled variables, so its derivatives carry the scalings' chain rule.
+        """
+        N, n_sub, fams, min_time = self.N, self.n_sub, self.families, self.kind == "min_time"
+        nl = len(LIMIT_NAMES)
+        n_p = 3 + 1 + 3 + nl + 6 + (0 if min_time else 1)
+        ps = ca.SX.sym("p", n_p)
+        x0, j0, term, lim, sc = ps[0:3], ps[3], ps[4:7], ps[7:7 + nl], ps[7 + nl:13 + nl]
+        li = {name: lim[LIMIT_NAMES.index(name)] for name in LIMIT_NAMES}
+        Ts = ca.SX.sym("Ts") if min_time else None
+        T = Ts * sc[4] if min_time else ps[13 + nl]
+        h = T / N
+        tz = [Ts] if min_time else []
+        F = _interval_function(plant, n_sub)
+        node = _node_function(plant)
+        # decision-variable indices: Xs (3, N+1) column-major, then Vs (N+1), then Ts
+        ix = np.arange(3 * (N + 1)).reshape(N + 1, 3).T
+        iv = 3 * (N + 1) + np.arange(N + 1)
+        its = [[3 * (N + 1) + N + 1]] if min_time else []
+        # constraint rows, in the order of _build's subject_to calls
+        counter = iter(range(self.ng))
+
+        def take(n, shape=None):
+            r = np.array([next(counter) for _ in range(n)], dtype=np.int64)
+            return r if shape is None else r.reshape(shape[::-1]).T
+
+        rows = {"cont": take(3 * N, (3, N)), "x0": take(3), "wN": take(1), "aN": take(1)}
+        if not min_time:
+            rows["j0"], rows["jN"] = take(1), take(1)
+        node_rows, int_rows, d2_rows = [], [], []
+        for name in fams:
+            node_rows.append(take(N + 1, (1, N + 1)))
+            if name in ("current", "acceleration", "jerk"):
+                int_rows.append(take(N * (n_sub - 1), (n_sub - 1, N)))
+            if name == "jerk":
+                int_rows.append(take(N, (1, N)))
+                d2_rows.append(take(N - 1, (1, N - 1)))
+        if next(counter, None) is not None:
+            raise AssertionError("elements: fewer rows than the NLP has")
+
+        def node_values(xs, vs):
+            X, V = sc[:3] * xs, sc[3] * vs
+            a, j = node(X, V)
+            return X, V, a, j
+
+        # interval k: z = [Xs_k, Xs_k+1, Vs_k, Vs_k+1, (Ts)]
+        za, zb, va, vb = ca.SX.sym("xa", 3), ca.SX.sym("xb", 3), ca.SX.sym("va"), ca.SX.sym("vb")
+        Xa, Va, Aa, Ja = node_values(za, va)
+        Xb, Vb, Ab, Jb = node_values(zb, vb)
+        x1, J2, sub = F(Xa, Va, Vb, h)
+        r = [zb - (1 / sc[:3]) * x1]
+        for name in fams:
+            if name in ("current", "acceleration", "jerk"):
+                r.append(ca.vec(sub[("current", "acceleration", "jerk").index(name), :]) / li[name])
+            if name == "jerk":
+                r.append((Ab - Aa) / h / li[name])
+        if min_time:
+            f = 1e-6 * J2 / (sc[5] ** 2 * sc[4])
+        else:
+            f = (Jb - Ja) ** 2 * N / T * sc[4] / sc[5] ** 2
+        z = ca.vertcat(za, zb, va, vb, *tz)
+        zi = [ix[:, :-1], ix[:, 1:], iv[None, :-1], iv[None, 1:]] + ([np.repeat(its, N, axis=1)] if min_time else [])
+        elements = [Element("interval", ca.Function("interval_e", [z, ps], [ca.vertcat(*r), f]), np.vstack(zi),
+                            np.vstack([rows["cont"]] + int_rows))]
+        # node k: z = [Xs_k, Vs_k]
+        X, V, A, J = node_values(za, va)
+        nv = {"voltage": V, "current": X[2], "acceleration": A, "jerk": J, "rate": X[1]}
+        r = [nv[name] / li[name] for name in fams]
+        if r:
+            elements.append(Element("node", ca.Function("node_e", [ca.vertcat(za, va), ps],
+                                                        [ca.vertcat(*r), ca.SX(1, 1)]),
+                                    np.vstack([ix, iv[None, :]]), np.vstack(node_rows)))
+        # second divided difference of the rate k: z = [w_k, w_k+1, w_k+2, (Ts)]
+        if d2_rows and N >= 2:
+            wz = ca.SX.sym("w", 3)
+            W = sc[1] * wz
+            r = ((W[2] - W[1]) / h - (W[1] - W[0]) / h) / h / li["jerk"]
+            zi = [ix[1, :-2], ix[1, 1:-1], ix[1, 2:]]
+            elements.append(Element("diff2", ca.Function("diff2_e", [ca.vertcat(wz, *tz), ps], [r, ca.SX(1, 1)]),
+                                    np.vstack(zi + ([np.repeat(its, N - 1, axis=1)] if min_time else [])),
+                                    d2_rows[0]))
+        # boundary: z = [Xs_0, Xs_N, Vs_0, Vs_N, (Ts)]
+        r = [za - x0 / sc[:3], (Xb[1] - term[0]) / sc[1], (Ab - term[1]) / (sc[1] / sc[4])]
+        if not min_time:
+            r += [(Ja - j0) / sc[5], (Jb - term[2]) / sc[5]]
+        brows = [rows["x0"], rows["wN"], rows["aN"]] + ([] if min_time else [rows["j0"], rows["jN"]])
+        elements.append(Element("boundary", ca.Function("boundary_e", [z, ps], [ca.vertcat(*r), Ts if min_time
+                                                                                 else ca.SX(1, 1)]),
+                                np.concatenate([ix[:, 0], ix[:, N], [iv[0], iv[N]]] + ([its[0]] if min_time else [])),
+                                np.concatenate(brows)))
+        return elements
 
     def _unpack(self, wv) -> tuple[np.ndarray, np.ndarray, float | None]:
         """Scaled (Xs (3, N+1), Vs (1, N+1), Ts or None) from the decision vector."""

@@ -71,7 +71,7 @@ from ratetable.errors import ConfigError
 __all__ = ["cache_dir", "compile_mode", "CachedSolver", "CachedFunction", "get_solver", "fast", "FORMAT", "CFLAGS", "STALE_LOCK"]
 
 #: Bumped when the way a library is produced changes.
-FORMAT = "ocp-1"
+FORMAT = "ocp-2"
 #: Compiler flags (-O1: measured 10x faster evaluations than the virtual machine; -O2 compiles longer).
 CFLAGS = ("-shared", "-fPIC", "-O1")
 #: Seconds after which another process's compile lock counts as abandoned.
@@ -114,12 +114,13 @@ def _compiler() -> tuple[str, str] | None:
     return None if line is None else (cc, line)
 
 
-def function_key(fn: ca.Function, cc_line: str) -> str:
-    """Hash of a function's graph and the toolchain (see module docstring)."""
+def function_key(fn: ca.Function | list[ca.Function], cc_line: str) -> str:
+    """Hash of a function's graph (or several functions') and the toolchain (see module docstring)."""
     h = hashlib.sha256()
     for part in (FORMAT, ca.__version__, cc_line, " ".join(CFLAGS)):
         h.update(part.encode() + b"\0")
-    h.update(fn.serialize().encode())
+    for f in fn if isinstance(fn, list) else [fn]:
+        h.update(f.serialize().encode() + b"\0")
     return h.hexdigest()[:32]
 
 
@@ -221,12 +222,13 @@ class _Cached:
         cwd = os.getcwd()
         try:  # CasADi's code generators write into the working directory
             os.chdir(self._tmp)
-            self._generate("ocp_nlp.c")
+            c_files = self._generate("ocp_nlp.c")
         finally:
             os.chdir(cwd)
         q = {k: shlex.quote(str(v)) for k, v in {"tmp": self._tmp, "so": self._tmp / "ocp_nlp.so",
-                                                 "c": self._tmp / "ocp_nlp.c", "out": self.path,
-                                                 "lock": self.lock, "log": self._tmp / "cc.log"}.items()}
+                                                 "out": self.path, "lock": self.lock,
+                                                 "log": self._tmp / "cc.log"}.items()}
+        q["c"] = " ".join(shlex.quote(str(self._tmp / c)) for c in c_files)
         # the compiler runs detached and publishes the library itself (rename: atomic), so a short-lived
         # process (a CLI call) still leaves it in the cache; the lock holds the compiler's shell's pid
         script = (f"{shlex.quote(self._cc)} {' '.join(CFLAGS)} -o {q['so']} {q['c']} -lm > {q['log']} 2>&1 "
@@ -282,15 +284,32 @@ class _Cached:
 
 
 class CachedSolver(_Cached):
-    """IPOPT on one NLP: the virtual-machine solver until the compiled one is available."""
+    """IPOPT on one NLP: the virtual-machine solver until the compiled one is available.
 
-    def __init__(self, nlp: dict, opts: dict):
+    ``derivatives``: optional ``nlpsol`` options ``grad_f``, ``jac_g``, ``hess_lag`` (functions named
+    ``nlp_grad_f``, ``nlp_jac_g``, ``nlp_hess_l``, :mod:`ratetable.profiles.ocp_derivatives`).
+    ``generate_dependencies`` leaves such user functions out of its C code, so they are generated into a
+    second C file of the same library, where ``nlpsol(..., "lib.so")`` finds them by name; they are part
+    of the key.
+    """
+
+    def __init__(self, nlp: dict, opts: dict, derivatives: dict | None = None):
         self.opts = {**opts, "expand": False}
-        self.vm = ca.nlpsol("ocp", "ipopt", nlp, self.opts)
-        self._setup(ca.Function("nlp", [nlp["x"], nlp["p"]], [nlp["f"], nlp["g"]]))
+        self.derivatives = dict(derivatives or {})
+        self.vm = ca.nlpsol("ocp", "ipopt", nlp, {**self.opts, **self.derivatives})
+        graph = ca.Function("nlp", [nlp["x"], nlp["p"]], [nlp["f"], nlp["g"]])
+        self._setup([graph] + [self.derivatives[k] for k in sorted(self.derivatives)])
 
-    def _generate(self, c_file: str) -> None:
+    def _generate(self, c_file: str) -> list[str]:
         self.vm.generate_dependencies(c_file)
+        if not self.derivatives:
+            return [c_file]
+        d_file = c_file.replace(".c", "_derivatives.c")
+        gen = ca.CodeGenerator(d_file, {"with_header": False})
+        for k in sorted(self.derivatives):
+            gen.add(self.derivatives[k])
+        gen.generate()
+        return [c_file, d_file]
 
     def _open(self, path: str):
         solver = ca.nlpsol("ocp", "ipopt", path, self.opts)
@@ -298,6 +317,11 @@ class CachedSolver(_Cached):
             if solver.nnz_in(name) != self.vm.nnz_in(name):
                 raise RuntimeError(f"compiled OCP {path}: input {name} has {solver.nnz_in(name)} entries, "
                                    f"the problem {self.vm.nnz_in(name)}; delete the file (a hash collision?)")
+        for k, fn in self.derivatives.items():
+            got = solver.get_function(fn.name())
+            if got.sparsity_out(got.n_out() - 1) != fn.sparsity_out(fn.n_out() - 1):
+                raise RuntimeError(f"compiled OCP {path}: {fn.name()} has another sparsity than the problem's "
+                                   f"{k}; delete the file")
         return solver
 
 
@@ -316,8 +340,9 @@ class CachedFunction(_Cached):
         self.vm = fn
         self._setup(fn)
 
-    def _generate(self, c_file: str) -> None:
+    def _generate(self, c_file: str) -> list[str]:
         self.vm.generate(c_file, {"with_header": False})
+        return [c_file]
 
     def _open(self, path: str):
         ext = ca.external(self.vm.name(), path)
@@ -328,8 +353,8 @@ class CachedFunction(_Cached):
         return ext
 
 
-def get_solver(nlp: dict, opts: dict) -> CachedSolver:
-    return CachedSolver(nlp, opts)
+def get_solver(nlp: dict, opts: dict, derivatives: dict | None = None) -> CachedSolver:
+    return CachedSolver(nlp, opts, derivatives)
 
 
 _FUNCTIONS: dict = {}
