@@ -70,7 +70,7 @@ from ratetable.profiles.ocp_derivatives import Element, derivative_functions
 from ratetable.profiles.symbolic import SymbolicPlant
 
 __all__ = ["ShootingProblem", "OcpResult", "get_problem", "SUBSTEPS_PER_TAU", "substeps_for",
-           "IPOPT_OPTIONS", "ros2_step"]
+           "IPOPT_OPTIONS", "ros2_step", "DERIVATIVES", "DEFAULT_DERIVATIVES"]
 
 #: ROS2 substeps per electrical time constant L/R.
 SUBSTEPS_PER_TAU = 1.0
@@ -83,6 +83,12 @@ IPOPT_OPTIONS = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
 WARM_OPTIONS = {"ipopt.warm_start_init_point": "yes", "ipopt.warm_start_bound_push": 1e-6,
                 "ipopt.warm_start_mult_bound_push": 1e-6, "ipopt.mu_init": 1e-4}
 
+#: How the NLP's derivatives are made: ``'assembled'`` from per-element blocks
+#: (:mod:`ratetable.profiles.ocp_derivatives`, the default) or ``'casadi'`` (nlpsol's own, over the MX
+#: graph; the reference of the tests and the baseline of ``bench/profiles_derivatives.py``).
+DERIVATIVES = ("assembled", "casadi")
+#: The mode :func:`get_problem` builds with.
+DEFAULT_DERIVATIVES = "assembled"
 #: Solutions kept per problem for warm starts.
 MAX_STORED = 64
 #: A stored solution warm-starts a request only if every key component is within this fraction of its
@@ -218,9 +224,13 @@ class ShootingProblem:
     times faster function evaluations).
     """
 
-    def __init__(self, plant: SymbolicPlant, kind: str, N: int, n_sub: int, families: tuple[str, ...]):
+    def __init__(self, plant: SymbolicPlant, kind: str, N: int, n_sub: int, families: tuple[str, ...],
+                 derivatives: str = "assembled"):
         if kind not in ("min_time", "min_jerk"):
             raise ValueError(f"unknown OCP kind {kind!r}")
+        if derivatives not in DERIVATIVES:
+            raise ValueError(f"derivatives={derivatives!r}: expected one of {DERIVATIVES}")
+        self.derivative_mode = derivatives
         unknown = set(families) - set(LIMIT_NAMES)
         if unknown:
             raise ValueError(f"unknown limit families {sorted(unknown)}")
@@ -307,7 +317,8 @@ class ShootingProblem:
             self.lbx[-1] = 1e-3
         self.ng = int(self.lbg.size)
         self.outputs = ca.Function("outputs", [w, p], [X, V, T, A, Jk, sub])
-        self.derivatives = derivative_functions(self._elements(plant), w.shape[0], self.ng, p.shape[0])
+        self.derivatives = (derivative_functions(self._elements(plant), w.shape[0], self.ng, p.shape[0])
+                            if self.derivative_mode == "assembled" else {})
         self.solver = get_solver(self.nlp, {**IPOPT_OPTIONS, **WARM_OPTIONS}, self.derivatives)
 
     def _elements(self, plant: SymbolicPlant) -> list[Element]:
@@ -501,10 +512,13 @@ _PROBLEMS: dict[tuple, ShootingProblem] = {}
 
 
 def get_problem(plant: SymbolicPlant, kind: str, N: int, n_sub: int, limits: Limits) -> ShootingProblem:
-    """The cached problem for ``(model, parameters, kind, N, n_sub, finite limit families)``."""
+    """The cached problem for ``(model, parameters, kind, N, n_sub, finite limit families)``.
+
+    Its derivatives are made as :data:`DEFAULT_DERIVATIVES` says (part of the cache key).
+    """
     families = tuple(n for n, v in zip(LIMIT_NAMES, limits.values()) if math.isfinite(v))
-    key = (id(plant.model), plant.p.tobytes(), kind, int(N), int(n_sub), families)
+    key = (id(plant.model), plant.p.tobytes(), kind, int(N), int(n_sub), families, DEFAULT_DERIVATIVES)
     prob = _PROBLEMS.get(key)
     if prob is None:
-        prob = _PROBLEMS[key] = ShootingProblem(plant, kind, N, n_sub, families)
+        prob = _PROBLEMS[key] = ShootingProblem(plant, kind, N, n_sub, families, derivatives=DEFAULT_DERIVATIVES)
     return prob

@@ -20,7 +20,7 @@ has its own place) or a constant sparse 0/1 matrix (gradient, Hessian: the
 entries of instances that share a variable are summed).  The three functions
 have the names, inputs and outputs that ``nlpsol`` looks up (``nlp_grad_f``:
 ``(x, p) -> (f, grad_f_x)``; ``nlp_jac_g``: ``(x, p) -> (g, jac_g_x)``;
-``nlp_hess_l``: ``(x, p, lam_f, lam_g) -> hess_gamma_x_x``, the upper
+``nlp_hess_l``: ``(x, p, lam_f, lam_g) -> triu_hess_gamma_x_x``, the upper
 triangle), so a library compiled from them is found by
 ``nlpsol(..., "lib.so")`` (:mod:`ratetable.profiles.ocp_cache`).
 
@@ -165,5 +165,5 @@ def derivative_functions(elements: list[Element], nx: int, ng: int, n_p: int) ->
         "grad_f": ca.Function(DERIVATIVE_NAMES["grad_f"], [x, p], [f, grad], ["x", "p"], ["f", "grad_f_x"]),
         "jac_g": ca.Function(DERIVATIVE_NAMES["jac_g"], [x, p], [g, jac], ["x", "p"], ["g", "jac_g_x"]),
         "hess_lag": ca.Function(DERIVATIVE_NAMES["hess_lag"], [x, p, lam_f, lam_g], [hess],
-                                ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"]),
+                                ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]),
     }
