@@ -26,13 +26,15 @@ from ratetable.profiles.ocp import ShootingProblem
 
 RTOL = 1e-10
 
-CASES = [
-    ("min_time", 9, 3, ("voltage", "current", "acceleration", "jerk")),
-    ("min_time", 7, 1, ("voltage", "current", "rate")),
-    ("min_time", 6, 4, ("jerk",)),
-    ("min_jerk", 9, 2, ("voltage", "current", "acceleration", "jerk")),
-    ("min_jerk", 5, 3, LIMIT_NAMES),
-    ("min_jerk", 4, 1, ()),
+CASES = [  # kind, N, n_sub, limit families, node limits as variable bounds
+    ("min_time", 9, 3, ("voltage", "current", "acceleration", "jerk"), True),
+    ("min_time", 9, 3, ("voltage", "current", "acceleration", "jerk"), False),
+    ("min_time", 7, 1, ("voltage", "current", "rate"), False),
+    ("min_time", 6, 4, ("jerk",), True),
+    ("min_jerk", 9, 2, ("voltage", "current", "acceleration", "jerk"), True),
+    ("min_jerk", 5, 3, LIMIT_NAMES, False),
+    ("min_jerk", 5, 2, LIMIT_NAMES, True),
+    ("min_jerk", 4, 1, (), False),
 ]
 
 
@@ -72,9 +74,9 @@ def _assert_same(mine: ca.DM, ref: ca.DM, what: str) -> None:
     assert np.all(b[only_ref] == 0.0), f"{what}: the reference is nonzero where the assembled pattern has no entry"
 
 
-@pytest.mark.parametrize("kind,N,n_sub,families", CASES)
-def test_assembled_derivatives_equal_casadis(plant, kind, N, n_sub, families):
-    prob = ShootingProblem(plant, kind, N, n_sub, families)
+@pytest.mark.parametrize("kind,N,n_sub,families,bounds", CASES)
+def test_assembled_derivatives_equal_casadis(plant, kind, N, n_sub, families, bounds):
+    prob = ShootingProblem(plant, kind, N, n_sub, families, linear_bounds=bounds)
     ref_fg, ref_h = _reference(prob)
     D = prob.derivatives
     rng = np.random.default_rng(N * 10 + n_sub)
@@ -94,17 +96,24 @@ def test_assembled_derivatives_equal_casadis(plant, kind, N, n_sub, families):
     assert D["hess_lag"].sparsity_out(0).is_triu()
 
 
-def test_elements_cover_every_row_once(plant):
-    prob = ShootingProblem(plant, "min_jerk", 5, 2, LIMIT_NAMES)
+@pytest.mark.parametrize("bounds", [False, True])
+def test_elements_cover_every_row_once(plant, bounds):
+    prob = ShootingProblem(plant, "min_jerk", 5, 2, LIMIT_NAMES, linear_bounds=bounds)
     rows = np.concatenate([e.rows.ravel() for e in prob._elements(plant)])
     np.testing.assert_array_equal(np.sort(rows), np.arange(prob.ng))
+    # the node voltage, current and rate rows are variable bounds instead: 3 (N + 1) rows fewer
+    rows_before = ShootingProblem(plant, "min_jerk", 5, 2, LIMIT_NAMES, linear_bounds=False).ng
+    assert prob.ng == rows_before - (3 * 6 if bounds else 0)
 
 
 def _solve_both(monkeypatch, run):
+    """``run()`` with this code's problems, and with the formulation before (nlpsol's own derivatives,
+    the node limits as rows of ``g``): each in its own problem cache entry."""
     new = run()
     monkeypatch.setattr(ocp, "DEFAULT_DERIVATIVES", "casadi")
+    monkeypatch.setattr(ocp, "DEFAULT_LINEAR_BOUNDS", False)
     old = run()
-    monkeypatch.setattr(ocp, "DEFAULT_DERIVATIVES", "assembled")
+    monkeypatch.undo()
     return new, old
 
 
@@ -122,6 +131,24 @@ def test_min_time_solution_equals_nlpsols_derivatives(plant, monkeypatch):
     new, old = _solve_both(monkeypatch, lambda: min_time(plant, 0.0, 2.5, lim, N=40, warm=False))
     assert new.ocp[-1].T > 0.1  # a real motion (a and j bind: ~0.145 s)
     _assert_same_solution(new, old)
+    # the current limit binding
+    new, old = _solve_both(monkeypatch, lambda: min_time(plant, 0.0, 5.0, N=40, warm=False))
+    assert new.ocp[-1].peaks()["current"] > 0.999 * new.limits.i_max
+    _assert_same_solution(new, old)
+
+
+def test_linear_limits_as_bounds_give_the_solution_to_a_looser_tolerance(plant, monkeypatch):
+    # the node voltage/current/rate limits as variable bounds (ocp.DEFAULT_LINEAR_BOUNDS, off by default):
+    # IPOPT stops farther inside a binding bound than inside a slack's, so T agrees to 1e-6, not 1e-8, and the
+    # voltages to 1e-4 of their peak
+    lim = Limits.from_plant(plant, a_max=20.0, j_max=1000.0)
+    for w1, limits in ((5.0, None), (2.5, lim)):
+        monkeypatch.setattr(ocp, "DEFAULT_LINEAR_BOUNDS", True)
+        new = min_time(plant, 0.0, w1, limits, N=40, warm=False)
+        monkeypatch.setattr(ocp, "DEFAULT_LINEAR_BOUNDS", False)
+        old = min_time(plant, 0.0, w1, limits, N=40, warm=False)
+        _assert_same_solution(new, old, rtol_T=2e-6, rtol_state=1e-4)  # measured 5e-7, 1.7e-5 (voltages)
+        assert new.ocp[-1].T >= old.ocp[-1].T * (1 - 1e-9)  # more inside the bound: not shorter
 
 
 def test_min_jerk_solution_equals_nlpsols_derivatives(plant, monkeypatch):

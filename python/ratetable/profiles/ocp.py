@@ -70,7 +70,8 @@ from ratetable.profiles.ocp_derivatives import Element, derivative_functions
 from ratetable.profiles.symbolic import SymbolicPlant
 
 __all__ = ["ShootingProblem", "OcpResult", "get_problem", "SUBSTEPS_PER_TAU", "substeps_for",
-           "IPOPT_OPTIONS", "ros2_step", "DERIVATIVES", "DEFAULT_DERIVATIVES"]
+           "IPOPT_OPTIONS", "ros2_step", "DERIVATIVES", "DEFAULT_DERIVATIVES",
+           "DEFAULT_LINEAR_BOUNDS", "LINEAR_FAMILIES"]
 
 #: ROS2 substeps per electrical time constant L/R.
 SUBSTEPS_PER_TAU = 1.0
@@ -89,6 +90,15 @@ WARM_OPTIONS = {"ipopt.warm_start_init_point": "yes", "ipopt.warm_start_bound_pu
 DERIVATIVES = ("assembled", "casadi")
 #: The mode :func:`get_problem` builds with.
 DEFAULT_DERIVATIVES = "assembled"
+#: Whether :func:`get_problem`'s problems bound the node voltages, currents and rates as variable bounds
+#: (``lbx``/``ubx`` from the limits and scales at each solve) instead of as rows of ``g``.  Measured: the
+#: same iterations and 15-30 % less IPOPT work per iteration (a smaller KKT system), but where the current
+#: limit binds IPOPT stops farther inside the bound (2e-7 of ``i_max`` against 1.4e-8), and ``T`` is
+#: 5e-7 longer (0 -> 5 rad/s, N = 40; 3e-9 at 0 -> 20 rad/s, 7e-11 when a and j bind): not today's
+#: solution to 1e-8, so off by default (``ShootingProblem(..., linear_bounds=True)`` has it).
+DEFAULT_LINEAR_BOUNDS = False
+#: The limit families whose node values are linear in the decision variables (scaled V, i, w).
+LINEAR_FAMILIES = ("voltage", "current", "rate")
 #: Solutions kept per problem for warm starts.
 MAX_STORED = 64
 #: A stored solution warm-starts a request only if every key component is within this fraction of its
@@ -225,12 +235,13 @@ class ShootingProblem:
     """
 
     def __init__(self, plant: SymbolicPlant, kind: str, N: int, n_sub: int, families: tuple[str, ...],
-                 derivatives: str = "assembled"):
+                 derivatives: str = "assembled", linear_bounds: bool = False):
         if kind not in ("min_time", "min_jerk"):
             raise ValueError(f"unknown OCP kind {kind!r}")
         if derivatives not in DERIVATIVES:
             raise ValueError(f"derivatives={derivatives!r}: expected one of {DERIVATIVES}")
         self.derivative_mode = derivatives
+        self.linear_bounds = bool(linear_bounds)
         unknown = set(families) - set(LIMIT_NAMES)
         if unknown:
             raise ValueError(f"unknown limit families {sorted(unknown)}")
@@ -291,14 +302,17 @@ class ShootingProblem:
         dA = A[:, 1:] - A[:, :-1]
         mean_a = (X[1, 1:] - X[1, :-1]) / h
         j_csv = ca.horzcat(dA / h, (mean_a[:, 1:] - mean_a[:, :-1]) / h)
+        bnd = self.linear_bounds
         fam = {
             "voltage": V,
-            "current": ca.horzcat(X[2, :], sub[0, :]),
+            "current": sub[0, :] if bnd else ca.horzcat(X[2, :], sub[0, :]),
             "acceleration": ca.horzcat(A, sub[1, :]),
             "jerk": ca.horzcat(Jk, sub[2, :], j_csv),
             "rate": X[1, :],
         }
         for name in self.families:
+            if bnd and name in ("voltage", "rate"):
+                continue  # node values only: variable bounds (_bounds); the current keeps its substep points
             k = LIMIT_NAMES.index(name)
             subject_to(ca.vec(fam[name]) / lim[k], -1.0, 1.0)
         if self.kind == "min_time":
@@ -356,8 +370,10 @@ class ShootingProblem:
         if not min_time:
             rows["j0"], rows["jN"] = take(1), take(1)
         node_rows, int_rows, d2_rows = [], [], []
+        bnd = self.linear_bounds
         for name in fams:
-            node_rows.append(take(N + 1, (1, N + 1)))
+            if not (bnd and name in LINEAR_FAMILIES):
+                node_rows.append(take(N + 1, (1, N + 1)))
             if name in ("current", "acceleration", "jerk"):
                 int_rows.append(take(N * (n_sub - 1), (n_sub - 1, N)))
             if name == "jerk":
@@ -393,7 +409,7 @@ class ShootingProblem:
         # node k: z = [Xs_k, Vs_k]
         X, V, A, J = node_values(za, va)
         nv = {"voltage": V, "current": X[2], "acceleration": A, "jerk": J, "rate": X[1]}
-        r = [nv[name] / li[name] for name in fams]
+        r = [nv[name] / li[name] for name in fams if not (bnd and name in LINEAR_FAMILIES)]
         if r:
             elements.append(Element("node", ca.Function("node_e", [ca.vertcat(za, va), ps],
                                                         [ca.vertcat(*r), ca.SX(1, 1)]),
@@ -472,10 +488,11 @@ class ShootingProblem:
             lam_g0, lam_x0 = np.zeros(self.ng), np.zeros(w0.size)
         else:
             raise ValueError("no initial guess and no previous solution to warm-start from")
+        lbx, ubx = self._bounds(lim, sc)
         solver = self.solver.current()
         source = self.solver.source
         t0 = time.perf_counter()
-        sol = solver(x0=w0, p=pv, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg, lam_g0=lam_g0,
+        sol = solver(x0=w0, p=pv, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg, lam_g0=lam_g0,
                      lam_x0=lam_x0)
         dt = time.perf_counter() - t0
         stats = solver.stats()
@@ -496,6 +513,21 @@ class ShootingProblem:
             del store[:-MAX_STORED]
         return res
 
+    def _bounds(self, lim: np.ndarray, sc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``lbx, ubx``: the horizon's floor and, with :attr:`linear_bounds`, ``|V|, |i|, |w| <= limit`` at
+        the nodes in scaled variables (``|Vs| <= v_max / sc_v``, ...)."""
+        lbx, ubx = self.lbx.copy(), self.ubx.copy()
+        if self.linear_bounds:
+            n = 3 * (self.N + 1)
+            where = {"voltage": (slice(n, n + self.N + 1), sc[3]), "current": (slice(2, n, 3), sc[2]),
+                     "rate": (slice(1, n, 3), sc[1])}
+            for name in LINEAR_FAMILIES:
+                if name in self.families:
+                    idx, s = where[name]
+                    b = lim[LIMIT_NAMES.index(name)] / s
+                    lbx[idx], ubx[idx] = -b, b
+        return lbx, ubx
+
     def _nearest(self, key, radius: float = WARM_RADIUS) -> dict | None:
         """The stored solution with the same tag within ``radius`` (relative, per component), if any."""
         if key is None or not self.solutions.get(key[0]):
@@ -514,11 +546,14 @@ _PROBLEMS: dict[tuple, ShootingProblem] = {}
 def get_problem(plant: SymbolicPlant, kind: str, N: int, n_sub: int, limits: Limits) -> ShootingProblem:
     """The cached problem for ``(model, parameters, kind, N, n_sub, finite limit families)``.
 
-    Its derivatives are made as :data:`DEFAULT_DERIVATIVES` says (part of the cache key).
+    Its derivatives and its linear limits are made as :data:`DEFAULT_DERIVATIVES` and
+    :data:`DEFAULT_LINEAR_BOUNDS` say (part of the cache key).
     """
     families = tuple(n for n, v in zip(LIMIT_NAMES, limits.values()) if math.isfinite(v))
-    key = (id(plant.model), plant.p.tobytes(), kind, int(N), int(n_sub), families, DEFAULT_DERIVATIVES)
+    key = (id(plant.model), plant.p.tobytes(), kind, int(N), int(n_sub), families, DEFAULT_DERIVATIVES,
+           DEFAULT_LINEAR_BOUNDS)
     prob = _PROBLEMS.get(key)
     if prob is None:
-        prob = _PROBLEMS[key] = ShootingProblem(plant, kind, N, n_sub, families, derivatives=DEFAULT_DERIVATIVES)
+        prob = _PROBLEMS[key] = ShootingProblem(plant, kind, N, n_sub, families, derivatives=DEFAULT_DERIVATIVES,
+                                                linear_bounds=DEFAULT_LINEAR_BOUNDS)
     return prob
