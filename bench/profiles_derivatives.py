@@ -1,8 +1,9 @@
 """Benchmark: the profile OCP's derivative evaluations, assembled blocks against nlpsol's own (issue 20 item 5).
 
-The same NLP built twice in one process (:class:`ratetable.profiles.ocp.ShootingProblem` with
-``derivatives='casadi'``, nlpsol's automatic derivatives over the MX graph, and ``'assembled'``, the
-per-element blocks of :mod:`ratetable.profiles.ocp_derivatives`), both compiled
+The same NLP built three times in one process (:class:`ratetable.profiles.ocp.ShootingProblem` with
+``derivatives='casadi'``, nlpsol's automatic derivatives over the MX graph, the code before; with
+``'assembled'``, the per-element blocks of :mod:`ratetable.profiles.ocp_derivatives`, the default; and
+that with ``linear_bounds=True``, the node voltage/current/rate limits as variable bounds), all compiled
 (:mod:`ratetable.profiles.ocp_cache`, ``wait``: the first run compiles, for minutes), then the same
 solves alternated between them.  The solves' data are recorded from a public request
 (:func:`ratetable.profiles.min_time` / :func:`min_jerk` with ``N`` given: its problem data, limits, scales
@@ -33,6 +34,8 @@ from _figures import figure  # noqa: E402  (bench/ is sys.path[0])
 A_MAX, J_MAX = 1200 * DEG, 20000 * DEG
 #: Evaluations: nlpsol's function names -> short labels.
 EVALS = {"nlp_f": "f", "nlp_g": "g", "nlp_grad_f": "grad_f", "nlp_jac_g": "jac_g", "nlp_hess_l": "hess"}
+#: name -> (derivatives, node limits as variable bounds); "before" is the formulation before issue 20 item 5.
+VARIANTS = {"before": ("casadi", False), "assembled": ("assembled", False), "assembled+bounds": ("assembled", True)}
 CASES = (("min-time", 300, (0.0, 200 * DEG)), ("min-jerk", 600, (0.0, 200 * DEG, 0.5)))
 
 
@@ -79,17 +82,17 @@ def main(argv=None) -> int:
         prob0, sargs, skw = record(plant, limits, kind, N, req)
         op = sargs[0]
         probs = {}
-        for mode in ("casadi", "assembled"):
+        for mode, (deriv, bounds) in VARIANTS.items():
             t0 = time.perf_counter()
             probs[mode] = ocp_mod.ShootingProblem(op, prob0.kind, prob0.N, prob0.n_sub, prob0.families,
-                                                  derivatives=mode)
+                                                  derivatives=deriv, linear_bounds=bounds)
             probs[mode].solve(*sargs, **{**skw, "warm": False, "key": None})  # compiles (or loads) its solver
             print(f"{kind} N = {prob0.N}, {prob0.n_sub} substeps, {mode}: build + first solve "
                   f"{time.perf_counter() - t0:.1f} s (solver {probs[mode].solver.source}), load {load()}")
         rows = {m: [] for m in probs}
         sols = {}
         for r in range(args.reps):
-            for mode in (("casadi", "assembled") if r % 2 == 0 else ("assembled", "casadi")):
+            for mode in (list(VARIANTS) if r % 2 == 0 else list(VARIANTS)[::-1]):
                 res, ev, st = timed(probs[mode], sargs, skw)
                 rows[mode].append((res.solve_time, res.iterations, ev))
                 sols[mode] = res
@@ -103,21 +106,26 @@ def main(argv=None) -> int:
             ev_it = np.mean([sum(x[2][lab][0] for lab in EVALS.values()) / max(x[1], 1) for x in rr]) * 1e3
             per_it[mode] = (ev_it, float(np.median(tot)), per_call)
             calls = " ".join(f"{lab} {per_call[lab]:.2f}" for lab in EVALS.values())
-            print(f"  {mode:9s}: IPOPT call median {np.median(tot):.3f} s (min {tot.min():.3f}), iterations "
-                  f"{its.min()}-{its.max()}; evaluations {ev_it:.1f} ms per iteration; ms per call: {calls}")
-        a, b = sols["casadi"], sols["assembled"]
-        dT = abs(a.T - b.T) / abs(a.T)
-        dx = float(np.max(np.abs(a.x - b.x) / np.maximum(np.max(np.abs(a.x), axis=1, keepdims=True), 1e-300)))
-        dv = float(np.max(np.abs(a.v - b.v)) / np.max(np.abs(a.v)))
-        print(f"  solutions: T {a.T:.9g} / {b.T:.9g} s (rel. diff {dT:.1e}); states {dx:.1e}, voltages {dv:.1e} "
-              f"(relative to each state's peak)")
-        (ec, tc, pc), (ea, ta, pa) = per_it["casadi"], per_it["assembled"]
+            own = np.median([(x[0] - sum(x[2][lab][0] for lab in EVALS.values())) / max(x[1], 1) for x in rr]) * 1e3
+            print(f"  {mode:16s}: IPOPT call median {np.median(tot):.3f} s (min {tot.min():.3f}), iterations "
+                  f"{its.min()}-{its.max()}; evaluations {ev_it:.1f} ms per iteration, IPOPT's own {own:.1f} ms; "
+                  f"ms per call: {calls}")
+        a = sols["before"]
+        for mode in list(VARIANTS)[1:]:
+            b = sols[mode]
+            dT = abs(a.T - b.T) / abs(a.T)
+            dx = float(np.max(np.abs(a.x - b.x) / np.maximum(np.max(np.abs(a.x), axis=1, keepdims=True), 1e-300)))
+            dv = float(np.max(np.abs(a.v - b.v)) / np.max(np.abs(a.v)))
+            print(f"  solution {mode} against before: T {b.T:.12g} s (rel. diff {dT:.1e}); states {dx:.1e}, "
+                  f"voltages {dv:.1e} (relative to each one's peak)")
+        (ec, tc, pc), (ea, ta, pa) = per_it["before"], per_it["assembled"]
+        tb = per_it["assembled+bounds"][1]
         name = f"profile OCP {kind} N={prob0.N} x{prob0.n_sub}"
         figure(f"{name}: evaluations per IPOPT iteration, nlpsol's / assembled", f"{ec:.1f} / {ea:.1f}", "ms",
                note=f"{ec / ea:.1f}x; hess {pc['hess']:.2f} / {pa['hess']:.2f} ms, jac_g {pc['jac_g']:.2f} / "
                     f"{pa['jac_g']:.2f} ms, grad_f {pc['grad_f']:.2f} / {pa['grad_f']:.2f} ms per call")
-        figure(f"{name}: IPOPT call (median), nlpsol's / assembled", f"{tc:.3f} / {ta:.3f}", "s",
-               note=f"{tc / ta:.2f}x")
+        figure(f"{name}: IPOPT call (median), nlpsol's / assembled / assembled+bounds",
+               f"{tc:.3f} / {ta:.3f} / {tb:.3f}", "s", note=f"{tc / ta:.2f}x, {tc / tb:.2f}x")
     print(f"\nload average now {load()}")
     return 0
 

@@ -46,7 +46,25 @@ IPOPT through ``nlpsol``, printing suppressed, on an MX graph of mapped SX
 functions (one interval, one node: built in about a second for any ``N``; the
 expanded ``Opti`` problem took 30-90 s per size), run in CasADi's virtual
 machine until its C code is compiled, once per problem structure and cached
-across processes (:mod:`ratetable.profiles.ocp_cache`).  One problem is built
+across processes (:mod:`ratetable.profiles.ocp_cache`).
+
+Derivatives: IPOPT gets the objective gradient, the constraint Jacobian and
+the Lagrangian Hessian from :mod:`ratetable.profiles.ocp_derivatives`
+(``nlpsol`` options ``grad_f``, ``jac_g``, ``hess_lag``), not from ``nlpsol``'s
+own sweeps over the MX graph.  :meth:`ShootingProblem._elements` states the
+NLP again as *elements*, small SX functions of the scaled variables they
+touch: an interval (``x_k, x_{k+1}, v_k, v_{k+1}`` and the scaled horizon:
+continuity, the interior substep points' limits, the slope ``dA/h``, its share
+of the objective), a node (its limits), a second divided difference of the
+rate, and the boundary conditions.  Each element's dense Jacobian, gradient
+and Hessian blocks are differentiated in SX, mapped over its instances and
+scattered into the NLP's sparse matrices.  Same values to rounding (tested
+against ``nlpsol``'s own at random points), 2-3x cheaper evaluations (the
+Hessian of a ROS2 interval stays a ~16 000-operation SX function: the
+third derivatives of the model).  ``derivatives='casadi'`` builds the problem
+with ``nlpsol``'s own (the reference).  Optionally (``linear_bounds``, off by
+default) the node voltage, current and rate limits are variable bounds
+instead of rows of ``g``.  One problem is built
 per ``(kind, N, n_sub, finite limits, plant parameters)`` and cached; limits,
 boundary values, scales and ``T`` are NLP parameters, so later solves reuse
 it.  Successful solutions are stored with a key (the
@@ -225,9 +243,13 @@ class ShootingProblem:
     variables are the scaled states, voltages (and horizon).
 
     The NLP is an MX graph over *mapped* SX functions (one interval, one
-    node), so its size and its derivatives' construction do not grow with
-    ``N``: building it takes about a second instead of the minute the
-    expanded (``expand=True``) problem took.  IPOPT first runs it in CasADi's
+    node), and its derivatives are mapped SX blocks (:meth:`_elements`,
+    :mod:`ratetable.profiles.ocp_derivatives`), so their construction does not
+    grow with ``N``: building it takes about a second instead of the minute the
+    expanded (``expand=True``) problem took.  ``derivatives='casadi'`` uses
+    ``nlpsol``'s own derivatives of the MX graph instead (the reference);
+    ``linear_bounds=True`` makes the node voltage, current and rate limits
+    variable bounds (:data:`DEFAULT_LINEAR_BOUNDS` says why not by default).  IPOPT first runs it in CasADi's
     virtual machine; its C code is compiled once per problem structure
     (:mod:`ratetable.profiles.ocp_cache`) and later solves, in this process
     and in later ones, use the compiled solver (same arithmetic, about ten
