@@ -27,7 +27,10 @@ Key
 ---
 SHA-256 of the serialised NLP (:meth:`casadi.Function.serialize` of
 ``(x, p) -> (f, g)``: ``N``, substeps, limit families, the plant's
-parameter values, folded into the graph as constants, all change it), the
+parameter values, folded into the graph as constants, all change it) and of
+the derivative functions given to ``nlpsol`` (``grad_f``, ``jac_g``,
+``hess_lag``; :class:`CachedSolver`: they are generated into the library
+beside ``generate_dependencies``' code, which leaves them out), the
 CasADi version, the compiler's ``--version`` line and its flags, and
 :data:`FORMAT`.  A changed problem or toolchain gets a new key; an entry is
 never reused for anything else (stale entries are only unused files).
