@@ -110,7 +110,7 @@ DERIVATIVES = ("assembled", "casadi")
 DEFAULT_DERIVATIVES = "assembled"
 #: Whether :func:`get_problem`'s problems bound the node voltages, currents and rates as variable bounds
 #: (``lbx``/``ubx`` from the limits and scales at each solve) instead of as rows of ``g``.  Measured: the
-#: same iterations and 15-30 % less IPOPT work per iteration (a smaller KKT system), but where the current
+#: same iterations and 10-30 % less IPOPT work per iteration (a smaller KKT system), but where the current
 #: limit binds IPOPT stops farther inside the bound (2e-7 of ``i_max`` against 1.4e-8), and ``T`` is
 #: 5e-7 longer (0 -> 5 rad/s, N = 40; 3e-9 at 0 -> 20 rad/s, 7e-11 when a and j bind): not today's
 #: solution to 1e-8, so off by default (``ShootingProblem(..., linear_bounds=True)`` has it).
@@ -249,8 +249,8 @@ class ShootingProblem:
     expanded (``expand=True``) problem took.  ``derivatives='casadi'`` uses
     ``nlpsol``'s own derivatives of the MX graph instead (the reference);
     ``linear_bounds=True`` makes the node voltage, current and rate limits
-    variable bounds (:data:`DEFAULT_LINEAR_BOUNDS` says why not by default).  IPOPT first runs it in CasADi's
-    virtual machine; its C code is compiled once per problem structure
+    variable bounds (:data:`DEFAULT_LINEAR_BOUNDS` says why not by default).
+    IPOPT first runs it in CasADi's virtual machine; its C code is compiled once per problem structure
     (:mod:`ratetable.profiles.ocp_cache`) and later solves, in this process
     and in later ones, use the compiled solver (same arithmetic, about ten
     times faster function evaluations).
