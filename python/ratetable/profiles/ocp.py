@@ -46,7 +46,25 @@ IPOPT through ``nlpsol``, printing suppressed, on an MX graph of mapped SX
 functions (one interval, one node: built in about a second for any ``N``; the
 expanded ``Opti`` problem took 30-90 s per size), run in CasADi's virtual
 machine until its C code is compiled, once per problem structure and cached
-across processes (:mod:`ratetable.profiles.ocp_cache`).  One problem is built
+across processes (:mod:`ratetable.profiles.ocp_cache`).
+
+Derivatives: IPOPT gets the objective gradient, the constraint Jacobian and
+the Lagrangian Hessian from :mod:`ratetable.profiles.ocp_derivatives`
+(``nlpsol`` options ``grad_f``, ``jac_g``, ``hess_lag``), not from ``nlpsol``'s
+own sweeps over the MX graph.  :meth:`ShootingProblem._elements` states the
+NLP again as *elements*, small SX functions of the scaled variables they
+touch: an interval (``x_k, x_{k+1}, v_k, v_{k+1}`` and the scaled horizon:
+continuity, the interior substep points' limits, the slope ``dA/h``, its share
+of the objective), a node (its limits), a second divided difference of the
+rate, and the boundary conditions.  Each element's dense Jacobian, gradient
+and Hessian blocks are differentiated in SX, mapped over its instances and
+scattered into the NLP's sparse matrices.  Same values to rounding (tested
+against ``nlpsol``'s own at random points), 2-3x cheaper evaluations (the
+Hessian of a ROS2 interval stays a ~16 000-operation SX function: the
+third derivatives of the model).  ``derivatives='casadi'`` builds the problem
+with ``nlpsol``'s own (the reference).  Optionally (``linear_bounds``, off by
+default) the node voltage, current and rate limits are variable bounds
+instead of rows of ``g``.  One problem is built
 per ``(kind, N, n_sub, finite limits, plant parameters)`` and cached; limits,
 boundary values, scales and ``T`` are NLP parameters, so later solves reuse
 it.  Successful solutions are stored with a key (the
@@ -66,10 +84,12 @@ import numpy as np
 
 from ratetable.profiles.limits import LIMIT_NAMES, Limits
 from ratetable.profiles.ocp_cache import get_solver
+from ratetable.profiles.ocp_derivatives import Element, derivative_functions
 from ratetable.profiles.symbolic import SymbolicPlant
 
 __all__ = ["ShootingProblem", "OcpResult", "get_problem", "SUBSTEPS_PER_TAU", "substeps_for",
-           "IPOPT_OPTIONS", "ros2_step"]
+           "IPOPT_OPTIONS", "ros2_step", "DERIVATIVES", "DEFAULT_DERIVATIVES",
+           "DEFAULT_LINEAR_BOUNDS", "LINEAR_FAMILIES"]
 
 #: ROS2 substeps per electrical time constant L/R.
 SUBSTEPS_PER_TAU = 1.0
@@ -82,6 +102,21 @@ IPOPT_OPTIONS = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
 WARM_OPTIONS = {"ipopt.warm_start_init_point": "yes", "ipopt.warm_start_bound_push": 1e-6,
                 "ipopt.warm_start_mult_bound_push": 1e-6, "ipopt.mu_init": 1e-4}
 
+#: How the NLP's derivatives are made: ``'assembled'`` from per-element blocks
+#: (:mod:`ratetable.profiles.ocp_derivatives`, the default) or ``'casadi'`` (nlpsol's own, over the MX
+#: graph; the reference of the tests and the baseline of ``bench/profiles_derivatives.py``).
+DERIVATIVES = ("assembled", "casadi")
+#: The mode :func:`get_problem` builds with.
+DEFAULT_DERIVATIVES = "assembled"
+#: Whether :func:`get_problem`'s problems bound the node voltages, currents and rates as variable bounds
+#: (``lbx``/``ubx`` from the limits and scales at each solve) instead of as rows of ``g``.  Measured: the
+#: same iterations and 10-30 % less IPOPT work per iteration (a smaller KKT system), but where the current
+#: limit binds IPOPT stops farther inside the bound (2e-7 of ``i_max`` against 1.4e-8), and ``T`` is
+#: 5e-7 longer (0 -> 5 rad/s, N = 40; 3e-9 at 0 -> 20 rad/s, 7e-11 when a and j bind): not today's
+#: solution to 1e-8, so off by default (``ShootingProblem(..., linear_bounds=True)`` has it).
+DEFAULT_LINEAR_BOUNDS = False
+#: The limit families whose node values are linear in the decision variables (scaled V, i, w).
+LINEAR_FAMILIES = ("voltage", "current", "rate")
 #: Solutions kept per problem for warm starts.
 MAX_STORED = 64
 #: A stored solution warm-starts a request only if every key component is within this fraction of its
@@ -208,18 +243,27 @@ class ShootingProblem:
     variables are the scaled states, voltages (and horizon).
 
     The NLP is an MX graph over *mapped* SX functions (one interval, one
-    node), so its size and its derivatives' construction do not grow with
-    ``N``: building it takes about a second instead of the minute the
-    expanded (``expand=True``) problem took.  IPOPT first runs it in CasADi's
-    virtual machine; its C code is compiled once per problem structure
+    node), and its derivatives are mapped SX blocks (:meth:`_elements`,
+    :mod:`ratetable.profiles.ocp_derivatives`), so their construction does not
+    grow with ``N``: building it takes about a second instead of the minute the
+    expanded (``expand=True``) problem took.  ``derivatives='casadi'`` uses
+    ``nlpsol``'s own derivatives of the MX graph instead (the reference);
+    ``linear_bounds=True`` makes the node voltage, current and rate limits
+    variable bounds (:data:`DEFAULT_LINEAR_BOUNDS` says why not by default).
+    IPOPT first runs it in CasADi's virtual machine; its C code is compiled once per problem structure
     (:mod:`ratetable.profiles.ocp_cache`) and later solves, in this process
     and in later ones, use the compiled solver (same arithmetic, about ten
     times faster function evaluations).
     """
 
-    def __init__(self, plant: SymbolicPlant, kind: str, N: int, n_sub: int, families: tuple[str, ...]):
+    def __init__(self, plant: SymbolicPlant, kind: str, N: int, n_sub: int, families: tuple[str, ...],
+                 derivatives: str = "assembled", linear_bounds: bool = False):
         if kind not in ("min_time", "min_jerk"):
             raise ValueError(f"unknown OCP kind {kind!r}")
+        if derivatives not in DERIVATIVES:
+            raise ValueError(f"derivatives={derivatives!r}: expected one of {DERIVATIVES}")
+        self.derivative_mode = derivatives
+        self.linear_bounds = bool(linear_bounds)
         unknown = set(families) - set(LIMIT_NAMES)
         if unknown:
             raise ValueError(f"unknown limit families {sorted(unknown)}")
@@ -280,14 +324,17 @@ class ShootingProblem:
         dA = A[:, 1:] - A[:, :-1]
         mean_a = (X[1, 1:] - X[1, :-1]) / h
         j_csv = ca.horzcat(dA / h, (mean_a[:, 1:] - mean_a[:, :-1]) / h)
+        bnd = self.linear_bounds
         fam = {
             "voltage": V,
-            "current": ca.horzcat(X[2, :], sub[0, :]),
+            "current": sub[0, :] if bnd else ca.horzcat(X[2, :], sub[0, :]),
             "acceleration": ca.horzcat(A, sub[1, :]),
             "jerk": ca.horzcat(Jk, sub[2, :], j_csv),
             "rate": X[1, :],
         }
         for name in self.families:
+            if bnd and name in ("voltage", "rate"):
+                continue  # node values only: variable bounds (_bounds); the current keeps its substep points
             k = LIMIT_NAMES.index(name)
             subject_to(ca.vec(fam[name]) / lim[k], -1.0, 1.0)
         if self.kind == "min_time":
@@ -306,7 +353,108 @@ class ShootingProblem:
             self.lbx[-1] = 1e-3
         self.ng = int(self.lbg.size)
         self.outputs = ca.Function("outputs", [w, p], [X, V, T, A, Jk, sub])
-        self.solver = get_solver(self.nlp, {**IPOPT_OPTIONS, **WARM_OPTIONS})
+        self.derivatives = (derivative_functions(self._elements(plant), w.shape[0], self.ng, p.shape[0])
+                            if self.derivative_mode == "assembled" else {})
+        self.solver = get_solver(self.nlp, {**IPOPT_OPTIONS, **WARM_OPTIONS}, self.derivatives)
+
+    def _elements(self, plant: SymbolicPlant) -> list[Element]:
+        """The NLP of :meth:`_build` as elements (:mod:`ratetable.profiles.ocp_derivatives`): the same rows.
+
+        Element types: ``interval`` ``k`` (continuity, the interior substep points' limits, the slope
+        ``dA/h``, the objective's share), ``node`` ``k`` (the node limits), ``diff2`` ``k`` (the second
+        divided difference of the rate) and ``boundary`` (the end conditions; the objective ``Ts``).  Each
+        takes the scaled variables, so its derivatives carry the scalings' chain rule.
+        """
+        N, n_sub, fams, min_time = self.N, self.n_sub, self.families, self.kind == "min_time"
+        nl = len(LIMIT_NAMES)
+        n_p = 3 + 1 + 3 + nl + 6 + (0 if min_time else 1)
+        ps = ca.SX.sym("p", n_p)
+        x0, j0, term, lim, sc = ps[0:3], ps[3], ps[4:7], ps[7:7 + nl], ps[7 + nl:13 + nl]
+        li = {name: lim[LIMIT_NAMES.index(name)] for name in LIMIT_NAMES}
+        Ts = ca.SX.sym("Ts") if min_time else None
+        T = Ts * sc[4] if min_time else ps[13 + nl]
+        h = T / N
+        tz = [Ts] if min_time else []
+        F = _interval_function(plant, n_sub)
+        node = _node_function(plant)
+        # decision-variable indices: Xs (3, N+1) column-major, then Vs (N+1), then Ts
+        ix = np.arange(3 * (N + 1)).reshape(N + 1, 3).T
+        iv = 3 * (N + 1) + np.arange(N + 1)
+        its = [[3 * (N + 1) + N + 1]] if min_time else []
+        # constraint rows, in the order of _build's subject_to calls
+        counter = iter(range(self.ng))
+
+        def take(n, shape=None):
+            r = np.array([next(counter) for _ in range(n)], dtype=np.int64)
+            return r if shape is None else r.reshape(shape[::-1]).T
+
+        rows = {"cont": take(3 * N, (3, N)), "x0": take(3), "wN": take(1), "aN": take(1)}
+        if not min_time:
+            rows["j0"], rows["jN"] = take(1), take(1)
+        node_rows, int_rows, d2_rows = [], [], []
+        bnd = self.linear_bounds
+        for name in fams:
+            if not (bnd and name in LINEAR_FAMILIES):
+                node_rows.append(take(N + 1, (1, N + 1)))
+            if name in ("current", "acceleration", "jerk"):
+                int_rows.append(take(N * (n_sub - 1), (n_sub - 1, N)))
+            if name == "jerk":
+                int_rows.append(take(N, (1, N)))
+                d2_rows.append(take(N - 1, (1, N - 1)))
+        if next(counter, None) is not None:
+            raise AssertionError("elements: fewer rows than the NLP has")
+
+        def node_values(xs, vs):
+            X, V = sc[:3] * xs, sc[3] * vs
+            a, j = node(X, V)
+            return X, V, a, j
+
+        # interval k: z = [Xs_k, Xs_k+1, Vs_k, Vs_k+1, (Ts)]
+        za, zb, va, vb = ca.SX.sym("xa", 3), ca.SX.sym("xb", 3), ca.SX.sym("va"), ca.SX.sym("vb")
+        Xa, Va, Aa, Ja = node_values(za, va)
+        Xb, Vb, Ab, Jb = node_values(zb, vb)
+        x1, J2, sub = F(Xa, Va, Vb, h)
+        r = [zb - (1 / sc[:3]) * x1]
+        for name in fams:
+            if name in ("current", "acceleration", "jerk"):
+                r.append(ca.vec(sub[("current", "acceleration", "jerk").index(name), :]) / li[name])
+            if name == "jerk":
+                r.append((Ab - Aa) / h / li[name])
+        if min_time:
+            f = 1e-6 * J2 / (sc[5] ** 2 * sc[4])
+        else:
+            f = (Jb - Ja) ** 2 * N / T * sc[4] / sc[5] ** 2
+        z = ca.vertcat(za, zb, va, vb, *tz)
+        zi = [ix[:, :-1], ix[:, 1:], iv[None, :-1], iv[None, 1:]] + ([np.repeat(its, N, axis=1)] if min_time else [])
+        elements = [Element("interval", ca.Function("interval_e", [z, ps], [ca.vertcat(*r), f]), np.vstack(zi),
+                            np.vstack([rows["cont"]] + int_rows))]
+        # node k: z = [Xs_k, Vs_k]
+        X, V, A, J = node_values(za, va)
+        nv = {"voltage": V, "current": X[2], "acceleration": A, "jerk": J, "rate": X[1]}
+        r = [nv[name] / li[name] for name in fams if not (bnd and name in LINEAR_FAMILIES)]
+        if r:
+            elements.append(Element("node", ca.Function("node_e", [ca.vertcat(za, va), ps],
+                                                        [ca.vertcat(*r), ca.SX(1, 1)]),
+                                    np.vstack([ix, iv[None, :]]), np.vstack(node_rows)))
+        # second divided difference of the rate k: z = [w_k, w_k+1, w_k+2, (Ts)]
+        if d2_rows and N >= 2:
+            wz = ca.SX.sym("w", 3)
+            W = sc[1] * wz
+            r = ((W[2] - W[1]) / h - (W[1] - W[0]) / h) / h / li["jerk"]
+            zi = [ix[1, :-2], ix[1, 1:-1], ix[1, 2:]]
+            elements.append(Element("diff2", ca.Function("diff2_e", [ca.vertcat(wz, *tz), ps], [r, ca.SX(1, 1)]),
+                                    np.vstack(zi + ([np.repeat(its, N - 1, axis=1)] if min_time else [])),
+                                    d2_rows[0]))
+        # boundary: z = [Xs_0, Xs_N, Vs_0, Vs_N, (Ts)]
+        r = [za - x0 / sc[:3], (Xb[1] - term[0]) / sc[1], (Ab - term[1]) / (sc[1] / sc[4])]
+        if not min_time:
+            r += [(Ja - j0) / sc[5], (Jb - term[2]) / sc[5]]
+        brows = [rows["x0"], rows["wN"], rows["aN"]] + ([] if min_time else [rows["j0"], rows["jN"]])
+        elements.append(Element("boundary", ca.Function("boundary_e", [z, ps], [ca.vertcat(*r), Ts if min_time
+                                                                                 else ca.SX(1, 1)]),
+                                np.concatenate([ix[:, 0], ix[:, N], [iv[0], iv[N]]] + ([its[0]] if min_time else [])),
+                                np.concatenate(brows)))
+        return elements
 
     def _unpack(self, wv) -> tuple[np.ndarray, np.ndarray, float | None]:
         """Scaled (Xs (3, N+1), Vs (1, N+1), Ts or None) from the decision vector."""
@@ -362,10 +510,11 @@ class ShootingProblem:
             lam_g0, lam_x0 = np.zeros(self.ng), np.zeros(w0.size)
         else:
             raise ValueError("no initial guess and no previous solution to warm-start from")
+        lbx, ubx = self._bounds(lim, sc)
         solver = self.solver.current()
         source = self.solver.source
         t0 = time.perf_counter()
-        sol = solver(x0=w0, p=pv, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg, lam_g0=lam_g0,
+        sol = solver(x0=w0, p=pv, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg, lam_g0=lam_g0,
                      lam_x0=lam_x0)
         dt = time.perf_counter() - t0
         stats = solver.stats()
@@ -386,6 +535,21 @@ class ShootingProblem:
             del store[:-MAX_STORED]
         return res
 
+    def _bounds(self, lim: np.ndarray, sc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``lbx, ubx``: the horizon's floor and, with :attr:`linear_bounds`, ``|V|, |i|, |w| <= limit`` at
+        the nodes in scaled variables (``|Vs| <= v_max / sc_v``, ...)."""
+        lbx, ubx = self.lbx.copy(), self.ubx.copy()
+        if self.linear_bounds:
+            n = 3 * (self.N + 1)
+            where = {"voltage": (slice(n, n + self.N + 1), sc[3]), "current": (slice(2, n, 3), sc[2]),
+                     "rate": (slice(1, n, 3), sc[1])}
+            for name in LINEAR_FAMILIES:
+                if name in self.families:
+                    idx, s = where[name]
+                    b = lim[LIMIT_NAMES.index(name)] / s
+                    lbx[idx], ubx[idx] = -b, b
+        return lbx, ubx
+
     def _nearest(self, key, radius: float = WARM_RADIUS) -> dict | None:
         """The stored solution with the same tag within ``radius`` (relative, per component), if any."""
         if key is None or not self.solutions.get(key[0]):
@@ -402,10 +566,16 @@ _PROBLEMS: dict[tuple, ShootingProblem] = {}
 
 
 def get_problem(plant: SymbolicPlant, kind: str, N: int, n_sub: int, limits: Limits) -> ShootingProblem:
-    """The cached problem for ``(model, parameters, kind, N, n_sub, finite limit families)``."""
+    """The cached problem for ``(model, parameters, kind, N, n_sub, finite limit families)``.
+
+    Its derivatives and its linear limits are made as :data:`DEFAULT_DERIVATIVES` and
+    :data:`DEFAULT_LINEAR_BOUNDS` say (part of the cache key).
+    """
     families = tuple(n for n, v in zip(LIMIT_NAMES, limits.values()) if math.isfinite(v))
-    key = (id(plant.model), plant.p.tobytes(), kind, int(N), int(n_sub), families)
+    key = (id(plant.model), plant.p.tobytes(), kind, int(N), int(n_sub), families, DEFAULT_DERIVATIVES,
+           DEFAULT_LINEAR_BOUNDS)
     prob = _PROBLEMS.get(key)
     if prob is None:
-        prob = _PROBLEMS[key] = ShootingProblem(plant, kind, N, n_sub, families)
+        prob = _PROBLEMS[key] = ShootingProblem(plant, kind, N, n_sub, families, derivatives=DEFAULT_DERIVATIVES,
+                                                linear_bounds=DEFAULT_LINEAR_BOUNDS)
     return prob
