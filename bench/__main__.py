@@ -38,6 +38,7 @@ BENCHES: tuple[tuple[str, list[str], list[str]], ...] = (
     ("window", [], []),
     ("profiles", ["--n", "8", "--cold", "3"], []),
     ("profiles_fatrop", ["--repeat", "1"], []),
+    ("profiles_ipopt", ["--mt", "4", "--mj", "3"], []),
     ("campaign", ["--runs", "4", "--rounds", "1"], ["--runs", "8", "--rounds", "2"]),
     ("table_link", ["--n", "2000", "--speeds", "1", "2", "4", "--seconds", "2"], []),
     ("table_soak", ["--table-s", "20", "--speed", "4"], ["--table-s", "600", "--speed", "4"]),

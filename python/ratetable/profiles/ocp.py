@@ -69,16 +69,28 @@ from ratetable.profiles.ocp_cache import get_solver
 from ratetable.profiles.symbolic import SymbolicPlant
 
 __all__ = ["ShootingProblem", "OcpResult", "get_problem", "SUBSTEPS_PER_TAU", "substeps_for",
-           "IPOPT_OPTIONS", "ros2_step"]
+           "IPOPT_OPTIONS", "COLD_OPTIONS", "ros2_step"]
 
 #: ROS2 substeps per electrical time constant L/R.
 SUBSTEPS_PER_TAU = 1.0
-#: IPOPT options (quiet; tolerances of the scaled problem).
+#: IPOPT options (quiet; tolerances of the scaled problem) and the linear algebra.  IPOPT's own time per
+#: iteration is MUMPS's (one factorisation and about three solves per iteration, one analysis per call):
+#: the KKT systems are small (~2.6e6 flops per factorisation, fronts of <= 32 rows) and MUMPS's overhead
+#: per front dominates.  The AMD ordering (``mumps_pivot_order`` 0; the automatic choice was AMF) takes the
+#: ~600 delayed pivots per factorisation down to ~5; ``mumps_mem_percent`` 10 allocates a tenth of the
+#: default 1000 % working space per factorisation; no iterative-refinement step when the first solve is
+#: accurate (``min_refinement_steps`` 0).  Measured in bench/profiles_ipopt.py (issue 20 item 5).
 IPOPT_OPTIONS = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False, "ipopt.tol": 1e-8,
                  "ipopt.acceptable_tol": 1e-6, "ipopt.acceptable_iter": 5, "ipopt.max_iter": 500,
-                 "ipopt.mu_strategy": "adaptive"}
-#: IPOPT warm-start options, used for every solve: changing options rebuilds the solver, and a cold start
-#: from the hand guess with zero multipliers converges as well under them.
+                 "ipopt.mu_strategy": "adaptive", "ipopt.min_refinement_steps": 0,
+                 "ipopt.mumps_pivot_order": 0, "ipopt.mumps_mem_percent": 10}
+#: Overrides for a cold start (from the hand guess): the LOQO barrier oracle, which needs no extra solve
+#: for a centring direction (IPOPT's default quality-function oracle needs it): the same iterations,
+#: ~20 % less of IPOPT's own time.  Not for warm starts: from a stored neighbour a min-time solve took
+#: 19-20 iterations with it instead of 6-7 (measured, bench/profiles_ipopt.py).
+COLD_OPTIONS = {"ipopt.mu_oracle": "loqo"}
+#: IPOPT warm-start options, used for every solve: a cold start from the hand guess with zero multipliers
+#: converges as well under them (IPOPT's cold defaults took more iterations, docs/profiles.md).
 WARM_OPTIONS = {"ipopt.warm_start_init_point": "yes", "ipopt.warm_start_bound_push": 1e-6,
                 "ipopt.warm_start_mult_bound_push": 1e-6, "ipopt.mu_init": 1e-4}
 
@@ -362,7 +374,7 @@ class ShootingProblem:
             lam_g0, lam_x0 = np.zeros(self.ng), np.zeros(w0.size)
         else:
             raise ValueError("no initial guess and no previous solution to warm-start from")
-        solver = self.solver.current()
+        solver = self.solver.current(None if use_warm else COLD_OPTIONS)
         source = self.solver.source
         t0 = time.perf_counter()
         sol = solver(x0=w0, p=pv, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg, lam_g0=lam_g0,

@@ -286,14 +286,33 @@ class CachedSolver(_Cached):
 
     def __init__(self, nlp: dict, opts: dict):
         self.opts = {**opts, "expand": False}
+        self.nlp = nlp
         self.vm = ca.nlpsol("ocp", "ipopt", nlp, self.opts)
+        self._variants: dict = {}
         self._setup(ca.Function("nlp", [nlp["x"], nlp["p"]], [nlp["f"], nlp["g"]]))
+
+    def current(self, options: dict | None = None):
+        """The solver to use now; with ``options``, the same NLP under these option overrides.
+
+        A variant is made at its first use and kept: from the compiled library when it is available (a
+        load, milliseconds), else in the virtual machine (built like the default one, ~0.5 s).
+        """
+        base = super().current()
+        if not options:
+            return base
+        key = ("compiled" if base is self.compiled else "vm", tuple(sorted(options.items())))
+        solver = self._variants.get(key)
+        if solver is None:
+            opts = {**self.opts, **options}
+            solver = self._open(str(self.path), opts) if key[0] == "compiled" else ca.nlpsol("ocp", "ipopt", self.nlp, opts)
+            self._variants[key] = solver
+        return solver
 
     def _generate(self, c_file: str) -> None:
         self.vm.generate_dependencies(c_file)
 
-    def _open(self, path: str):
-        solver = ca.nlpsol("ocp", "ipopt", path, self.opts)
+    def _open(self, path: str, opts: dict | None = None):
+        solver = ca.nlpsol("ocp", "ipopt", path, opts or self.opts)
         for name in ("x0", "p", "lbg"):
             if solver.nnz_in(name) != self.vm.nnz_in(name):
                 raise RuntimeError(f"compiled OCP {path}: input {name} has {solver.nnz_in(name)} entries, "
