@@ -12,10 +12,9 @@ repeated under each option set, alternating the sets request by request:
 
 Both load the same compiled solver library (:mod:`ratetable.profiles.ocp_cache`; options do not change
 it).  Each request is solved *cold* (from the hand guess, as the product does when no stored solution is
-near) and *warm* (from the stored solution of a neighbour request, solved first under the same options:
-min-time ``w1 (1 + 5e-4)``, inside ``MIN_TIME_WARM_RADIUS``; min-jerk ``1.05 w1``, inside
-``WARM_RADIUS``).  Printed per request and set: IPOPT iterations, wall time of the IPOPT call, its share in
-the NLP's function evaluations, and the solution against the old options' cold one: ``T`` (relative),
+near) and *warm* (from the stored solution of a neighbour request ``w1 (1 + 5e-4)``, solved first under
+the same options: inside ``generate.MIN_TIME_WARM_RADIUS`` and ``ocp.WARM_RADIUS``, a repeat).  Printed per
+request and set: IPOPT iterations, wall time of the IPOPT call, its share in the NLP's function evaluations, and the solution against the old options' cold one: ``T`` (relative),
 ``w_ref`` (relative to ``|w1|``) and ``v_ff`` (relative to ``v_max``) at the nodes.  Then per kind, mode
 and set: means, maxima, and the new / old ratios of the wall time and of IPOPT's own time (wall minus
 evaluations).
@@ -47,7 +46,7 @@ OLD = {"ipopt.mu_oracle": "quality-function", "ipopt.min_refinement_steps": 1, "
        "ipopt.mumps_mem_percent": 1000}
 #: name -> (overrides of today's options, overrides for cold starts instead of ocp.COLD_OPTIONS)
 SETS = {"old": (OLD, {}), "new": ({}, ocp_mod.COLD_OPTIONS)}
-NEIGHBOUR = {"min_time": 1 + 5e-4, "min_jerk": 1.05}
+NEIGHBOUR = {"min_time": 1 + 5e-4, "min_jerk": 1 + 5e-4}
 
 
 def requests(n_mt: int, n_mj: int):

@@ -59,6 +59,23 @@ def test_compiled_equals_vm_and_is_reused(cache):
     assert other.path != first.path and other.source == "compiled"
 
 
+def test_option_variants_run_the_same_library_under_other_options(cache, monkeypatch):
+    s = ocp_cache.CachedSolver(_nlp(), OPTS)
+    # a variant with one iteration at most: its options are really applied (it stops), the default's are not
+    short = s.current({"ipopt.max_iter": 1})
+    assert short is not s.current() and short is s.current({"ipopt.max_iter": 1})  # made once, kept
+    assert _solve(short)[1]["return_status"] == "Maximum_Iterations_Exceeded"
+    x_c, st = _solve(s.current())
+    assert st["success"] and st["iter_count"] > 1
+    # a variant that changes only the linear algebra reaches the same point as the virtual machine's default
+    amd = s.current({"ipopt.mumps_pivot_order": 0})
+    np.testing.assert_allclose(_solve(amd)[0], _solve(s.vm)[0], rtol=1e-8, atol=1e-10)
+    # without a compiled library the variant is the virtual machine's, with the same options applied
+    monkeypatch.setenv(ocp_cache.ENV_MODE, "off")
+    vm_only = ocp_cache.CachedSolver(_nlp(), OPTS)
+    assert _solve(vm_only.current({"ipopt.max_iter": 1}))[1]["return_status"] == "Maximum_Iterations_Exceeded"
+
+
 def test_abandoned_lock_is_taken_over(cache):
     probe = ocp_cache.CachedSolver(_nlp(b=7.0), {**OPTS})
     probe.path.unlink()

@@ -97,9 +97,12 @@ WARM_OPTIONS = {"ipopt.warm_start_init_point": "yes", "ipopt.warm_start_bound_pu
 #: Solutions kept per problem for warm starts.
 MAX_STORED = 64
 #: A stored solution warm-starts a request only if every key component is within this fraction of its
-#: scale.  Farther neighbours were measured to be worse starts than the hand guess (min-jerk: 4-6
-#: iterations from the quintic, up to 120 from a neighbour 20 % away), so they are not used.
-WARM_RADIUS = 0.1
+#: scale: a repeat.  Farther neighbours were measured to be no better starts than the hand guess
+#: (min-jerk, six requests of the bench's range: from a neighbour 5 % away 3-17 iterations, mean 8.2,
+#: against 3-9, mean 6.2, from the quintic; 1 % and 2 % away the same as the quintic within one or two
+#: iterations either way; up to 120 from 20 % away), and a cold start runs the cheaper LOQO oracle
+#: (:data:`COLD_OPTIONS`).
+WARM_RADIUS = 1e-3
 #: ROS2 coefficient gamma = 1 + 1/sqrt(2) (L-stable).
 _GAMMA = 1.0 + 1.0 / math.sqrt(2.0)
 
