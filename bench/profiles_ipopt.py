@@ -5,8 +5,8 @@ Each request of :mod:`bench.profiles`'s range (min-time 0 -> 60..300 deg/s, min-
 :func:`min_jerk`), which builds its problem; the inputs its first IPOPT call gets are kept and that call is
 repeated under each option set, alternating the sets request by request:
 
-* ``old``: the options before issue 20 item 5 (the automatic MUMPS ordering, AMF here; 1000 % working
-  space; the quality-function barrier oracle; one iterative-refinement step at least);
+* ``old``: the options before issue 20 item 5 (the automatic MUMPS ordering, AMF here; the
+  quality-function barrier oracle; one iterative-refinement step at least);
 * ``new``: :data:`ratetable.profiles.ocp.IPOPT_OPTIONS` and ``WARM_OPTIONS`` as they are, and for cold
   starts ``COLD_OPTIONS`` on top (the LOQO barrier oracle), as :meth:`ShootingProblem.solve` does.
 
@@ -42,8 +42,7 @@ from _figures import figure  # noqa: E402  (bench/ is sys.path[0])
 
 A_MAX, J_MAX = 1200 * DEG, 20000 * DEG  # the limits of bench/profiles.py
 #: The options before issue 20 item 5, as overrides of today's (IPOPT's defaults for the keys changed since).
-OLD = {"ipopt.mu_oracle": "quality-function", "ipopt.min_refinement_steps": 1, "ipopt.mumps_pivot_order": 7,
-       "ipopt.mumps_mem_percent": 1000}
+OLD = {"ipopt.mu_oracle": "quality-function", "ipopt.min_refinement_steps": 1, "ipopt.mumps_pivot_order": 7}
 #: name -> (overrides of today's options, overrides for cold starts instead of ocp.COLD_OPTIONS)
 SETS = {"old": (OLD, {}), "new": ({}, ocp_mod.COLD_OPTIONS)}
 NEIGHBOUR = {"min_time": 1 + 5e-4, "min_jerk": 1 + 5e-4}

@@ -77,13 +77,12 @@ SUBSTEPS_PER_TAU = 1.0
 #: iteration is MUMPS's (one factorisation and about three solves per iteration, one analysis per call):
 #: the KKT systems are small (~2.6e6 flops per factorisation, fronts of <= 32 rows) and MUMPS's overhead
 #: per front dominates.  The AMD ordering (``mumps_pivot_order`` 0; the automatic choice was AMF) takes the
-#: ~600 delayed pivots per factorisation down to ~5; ``mumps_mem_percent`` 10 allocates a tenth of the
-#: default 1000 % working space per factorisation; no iterative-refinement step when the first solve is
-#: accurate (``min_refinement_steps`` 0).  Measured in bench/profiles_ipopt.py (issue 20 item 5).
+#: ~600 delayed pivots per factorisation down to ~5-60; no iterative-refinement step when the first solve
+#: is accurate (``min_refinement_steps`` 0).  Measured in bench/profiles_ipopt.py (issue 20 item 5).
 IPOPT_OPTIONS = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False, "ipopt.tol": 1e-8,
                  "ipopt.acceptable_tol": 1e-6, "ipopt.acceptable_iter": 5, "ipopt.max_iter": 500,
                  "ipopt.mu_strategy": "adaptive", "ipopt.min_refinement_steps": 0,
-                 "ipopt.mumps_pivot_order": 0, "ipopt.mumps_mem_percent": 10}
+                 "ipopt.mumps_pivot_order": 0}
 #: Overrides for a cold start (from the hand guess): the LOQO barrier oracle, which needs no extra solve
 #: for a centring direction (IPOPT's default quality-function oracle needs it): the same iterations,
 #: ~20 % less of IPOPT's own time.  Not for warm starts: from a stored neighbour a min-time solve took
