@@ -17,6 +17,11 @@ Their values are the virtual machine's bit for bit (tested); the gain is
 small (1.1-1.45x measured: these maps were dominated by the broadcast of the
 parameter vector, which the maps now take once).
 
+IPOPT's options are not part of the library: :meth:`CachedSolver.current` with option overrides
+gives the same NLP under other options (the profile OCPs' cold starts use another barrier oracle than
+their warm starts), loaded once from the library (milliseconds) or, before it exists, built in the
+virtual machine.
+
 Where
 -----
 ``$RATETABLE_CACHE_DIR/ocp`` if that variable is set, else
