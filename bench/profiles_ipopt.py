@@ -7,8 +7,9 @@ repeated under each option set, alternating the sets request by request:
 
 * ``old``: the options before issue 20 item 5 (the automatic MUMPS ordering, AMF here; the
   quality-function barrier oracle; one iterative-refinement step at least);
-* ``new``: :data:`ratetable.profiles.ocp.IPOPT_OPTIONS` and ``WARM_OPTIONS`` as they are, and for cold
-  starts ``COLD_OPTIONS`` on top (the LOQO barrier oracle), as :meth:`ShootingProblem.solve` does.
+* ``new``: :data:`ratetable.profiles.ocp.IPOPT_OPTIONS` and ``WARM_OPTIONS`` as they are (the LOQO
+  barrier oracle), and for warm starts ``FROM_SOLUTION_OPTIONS`` on top (the quality-function oracle),
+  as :meth:`ShootingProblem.solve` does.
 
 Both load the same compiled solver library (:mod:`ratetable.profiles.ocp_cache`; options do not change
 it).  Each request is solved *cold* (from the hand guess, as the product does when no stored solution is
@@ -21,7 +22,7 @@ evaluations).
 
 Usage: ``python bench/profiles_ipopt.py [--mt 8] [--mj 6] [--rounds 1] [--set NAME JSON ...]``
 (``--set`` adds an option set: overrides of today's options as JSON, e.g. ``--set amf
-'{"ipopt.mumps_pivot_order": 2}'``; cold starts add ``ocp.COLD_OPTIONS`` as the product does).  Machine load matters: compare the
+'{"ipopt.mumps_pivot_order": 2}'``; warm starts add ``ocp.FROM_SOLUTION_OPTIONS`` as the product does).  Machine load matters: compare the
 ratios, which come from the same process and alternate.
 """
 
@@ -43,8 +44,8 @@ from _figures import figure  # noqa: E402  (bench/ is sys.path[0])
 A_MAX, J_MAX = 1200 * DEG, 20000 * DEG  # the limits of bench/profiles.py
 #: The options before issue 20 item 5, as overrides of today's (IPOPT's defaults for the keys changed since).
 OLD = {"ipopt.mu_oracle": "quality-function", "ipopt.min_refinement_steps": 1, "ipopt.mumps_pivot_order": 7}
-#: name -> (overrides of today's options, overrides for cold starts instead of ocp.COLD_OPTIONS)
-SETS = {"old": (OLD, {}), "new": ({}, ocp_mod.COLD_OPTIONS)}
+#: name -> (overrides of today's options, overrides for warm starts instead of ocp.FROM_SOLUTION_OPTIONS)
+SETS = {"old": (OLD, {}), "new": ({}, ocp_mod.FROM_SOLUTION_OPTIONS)}
 NEIGHBOUR = {"min_time": 1 + 5e-4, "min_jerk": 1 + 5e-4}
 
 
@@ -77,17 +78,17 @@ def capture(plant, limits, kind, req):
 
 
 class _Fixed:
-    """Stands in for a problem's CachedSolver: the compiled library under one option set (and its cold variant)."""
+    """Stands in for a problem's CachedSolver: the compiled library under one option set (and its warm variant)."""
 
     source = "bench"
 
-    def __init__(self, path, opts, over, cold):
+    def __init__(self, path, opts, over, warm):
         self.base = ca.nlpsol("bench", "ipopt", path, {**opts, **over})
-        self.cold = ca.nlpsol("bench", "ipopt", path, {**opts, **over, **cold}) if cold else self.base
+        self.warm = ca.nlpsol("bench", "ipopt", path, {**opts, **over, **warm}) if warm else self.base
         self.last = None
 
     def current(self, options=None):
-        self.last = self.cold if options else self.base
+        self.last = self.warm if options else self.base
         return self.last
 
 
@@ -112,7 +113,7 @@ def main(argv=None) -> int:
     ap.add_argument("--kinds", default="min_time,min_jerk", help="which kinds (default both)")
     args = ap.parse_args(argv)
     for name, text in args.set:
-        SETS[name] = (json.loads(text), ocp_mod.COLD_OPTIONS)
+        SETS[name] = (json.loads(text), ocp_mod.FROM_SOLUTION_OPTIONS)
     os.environ.setdefault(ENV_MODE, "wait")
     plant = SymbolicPlant.from_model()
     limits = Limits.from_plant(plant, a_max=A_MAX, j_max=J_MAX)

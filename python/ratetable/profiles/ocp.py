@@ -69,7 +69,7 @@ from ratetable.profiles.ocp_cache import get_solver
 from ratetable.profiles.symbolic import SymbolicPlant
 
 __all__ = ["ShootingProblem", "OcpResult", "get_problem", "SUBSTEPS_PER_TAU", "substeps_for",
-           "IPOPT_OPTIONS", "COLD_OPTIONS", "ros2_step"]
+           "IPOPT_OPTIONS", "FROM_SOLUTION_OPTIONS", "ros2_step"]
 
 #: ROS2 substeps per electrical time constant L/R.
 SUBSTEPS_PER_TAU = 1.0
@@ -78,16 +78,17 @@ SUBSTEPS_PER_TAU = 1.0
 #: the KKT systems are small (~2.6e6 flops per factorisation, fronts of <= 32 rows) and MUMPS's overhead
 #: per front dominates.  The AMD ordering (``mumps_pivot_order`` 0; the automatic choice was AMF) takes the
 #: ~600 delayed pivots per factorisation down to ~5-60; no iterative-refinement step when the first solve
-#: is accurate (``min_refinement_steps`` 0).  Measured in bench/profiles_ipopt.py (issue 20 item 5).
+#: is accurate (``min_refinement_steps`` 0); the LOQO barrier oracle, which needs no separate solve for a
+#: centring direction (IPOPT's default quality-function oracle does): the same iterations from the hand
+#: guess, ~20 % less of IPOPT's own time.  Measured in bench/profiles_ipopt.py (issue 20 item 5).
 IPOPT_OPTIONS = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False, "ipopt.tol": 1e-8,
                  "ipopt.acceptable_tol": 1e-6, "ipopt.acceptable_iter": 5, "ipopt.max_iter": 500,
-                 "ipopt.mu_strategy": "adaptive", "ipopt.min_refinement_steps": 0,
+                 "ipopt.mu_strategy": "adaptive", "ipopt.mu_oracle": "loqo", "ipopt.min_refinement_steps": 0,
                  "ipopt.mumps_pivot_order": 0}
-#: Overrides for a cold start (from the hand guess): the LOQO barrier oracle, which needs no extra solve
-#: for a centring direction (IPOPT's default quality-function oracle needs it): the same iterations,
-#: ~20 % less of IPOPT's own time.  Not for warm starts: from a stored neighbour a min-time solve took
-#: 19-20 iterations with it instead of 6-7 (measured, bench/profiles_ipopt.py).
-COLD_OPTIONS = {"ipopt.mu_oracle": "loqo"}
+#: Overrides for a start from a stored solution: the quality-function oracle.  With LOQO a min-time solve
+#: from a stored neighbour took 19-20 iterations instead of 6-7 (LOQO re-centres the uneven
+#: complementarity of a warm start).  A variant of the same solver (``CachedSolver.current(options)``).
+FROM_SOLUTION_OPTIONS = {"ipopt.mu_oracle": "quality-function"}
 #: IPOPT warm-start options, used for every solve: a cold start from the hand guess with zero multipliers
 #: converges as well under them (IPOPT's cold defaults took more iterations, docs/profiles.md).
 WARM_OPTIONS = {"ipopt.warm_start_init_point": "yes", "ipopt.warm_start_bound_push": 1e-6,
@@ -100,7 +101,7 @@ MAX_STORED = 64
 #: (min-jerk, six requests of the bench's range: from a neighbour 5 % away 3-17 iterations, mean 8.2,
 #: against 3-9, mean 6.2, from the quintic; 1 % and 2 % away the same as the quintic within one or two
 #: iterations either way; up to 120 from 20 % away), and a cold start runs the cheaper LOQO oracle
-#: (:data:`COLD_OPTIONS`).
+#: (a warm one the quality-function oracle, :data:`FROM_SOLUTION_OPTIONS`).
 WARM_RADIUS = 1e-3
 #: ROS2 coefficient gamma = 1 + 1/sqrt(2) (L-stable).
 _GAMMA = 1.0 + 1.0 / math.sqrt(2.0)
@@ -376,7 +377,7 @@ class ShootingProblem:
             lam_g0, lam_x0 = np.zeros(self.ng), np.zeros(w0.size)
         else:
             raise ValueError("no initial guess and no previous solution to warm-start from")
-        solver = self.solver.current(None if use_warm else COLD_OPTIONS)
+        solver = self.solver.current(FROM_SOLUTION_OPTIONS if use_warm else None)
         source = self.solver.source
         t0 = time.perf_counter()
         sol = solver(x0=w0, p=pv, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg, lam_g0=lam_g0,
