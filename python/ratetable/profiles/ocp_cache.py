@@ -17,6 +17,11 @@ Their values are the virtual machine's bit for bit (tested); the gain is
 small (1.1-1.45x measured: these maps were dominated by the broadcast of the
 parameter vector, which the maps now take once).
 
+IPOPT's options are not part of the library: :meth:`CachedSolver.current` with option overrides
+gives the same NLP under other options (the profile OCPs' cold starts use another barrier oracle than
+their warm starts), loaded once from the library (milliseconds) or, before it exists, built in the
+virtual machine.
+
 Where
 -----
 ``$RATETABLE_CACHE_DIR/ocp`` if that variable is set, else
@@ -293,15 +298,35 @@ class CachedSolver(_Cached):
     ``nlp_grad_f``, ``nlp_jac_g``, ``nlp_hess_l``, :mod:`ratetable.profiles.ocp_derivatives`).
     ``generate_dependencies`` leaves such user functions out of its C code, so they are generated into a
     second C file of the same library, where ``nlpsol(..., "lib.so")`` finds them by name; they are part
-    of the key.
+    of the key.  ``current(options)``: the same NLP under IPOPT option overrides (a variant, kept).
     """
 
     def __init__(self, nlp: dict, opts: dict, derivatives: dict | None = None):
         self.opts = {**opts, "expand": False}
+        self.nlp = nlp
         self.derivatives = dict(derivatives or {})
         self.vm = ca.nlpsol("ocp", "ipopt", nlp, {**self.opts, **self.derivatives})
+        self._variants: dict = {}
         graph = ca.Function("nlp", [nlp["x"], nlp["p"]], [nlp["f"], nlp["g"]])
         self._setup([graph] + [self.derivatives[k] for k in sorted(self.derivatives)])
+
+    def current(self, options: dict | None = None):
+        """The solver to use now; with ``options``, the same NLP under these option overrides.
+
+        A variant is made at its first use and kept: from the compiled library when it is available (a
+        load, milliseconds), else in the virtual machine (built like the default one, ~0.5 s).
+        """
+        base = super().current()
+        if not options:
+            return base
+        key = ("compiled" if base is self.compiled else "vm", tuple(sorted(options.items())))
+        solver = self._variants.get(key)
+        if solver is None:
+            opts = {**self.opts, **options}
+            solver = (self._open(str(self.path), opts) if key[0] == "compiled"
+                      else ca.nlpsol("ocp", "ipopt", self.nlp, {**opts, **self.derivatives}))
+            self._variants[key] = solver
+        return solver
 
     def _generate(self, c_file: str) -> list[str]:
         self.vm.generate_dependencies(c_file)
@@ -314,8 +339,8 @@ class CachedSolver(_Cached):
         gen.generate()
         return [c_file, d_file]
 
-    def _open(self, path: str):
-        solver = ca.nlpsol("ocp", "ipopt", path, self.opts)
+    def _open(self, path: str, opts: dict | None = None):
+        solver = ca.nlpsol("ocp", "ipopt", path, opts or self.opts)
         for name in ("x0", "p", "lbg"):
             if solver.nnz_in(name) != self.vm.nnz_in(name):
                 raise RuntimeError(f"compiled OCP {path}: input {name} has {solver.nnz_in(name)} entries, "
