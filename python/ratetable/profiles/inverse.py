@@ -11,6 +11,20 @@ found from the model's own equations (no second copy of the physics):
   at ``v = 0``; the amplifier's smooth saturation is concave for ``v > 0``,
   so the iterates approach from inside and never overshoot).
 
+The Newton iterations for ``v`` run column by column until an iterate
+repeats exactly (a fixed point: every later iterate is the same number) or
+:data:`_NEWTON_V` of them have run (:func:`inverse_dynamics`): the values of
+the fully unrolled function (:func:`_inverse_function`, kept as the
+reference; equal bit for bit, tests/profiles/test_maps.py) at about a tenth of
+its cost, since most columns repeat after 3-6 iterations.
+
+Evaluation
+----------
+:func:`mapped` evaluates a function over many columns through CasADi's
+function buffers (``Function.buffer``): numpy arrays in and out, no
+``DM`` conversion (``np.asarray(DM)`` builds a Python list of the values,
+which cost more than the evaluation itself for the model's acceleration).
+
 A motion the amplifier cannot produce (needed armature voltage beyond the
 smooth voltage limit's asymptote) gives NaN for ``v`` (``i`` is still
 given), which callers report.
@@ -27,7 +41,7 @@ import numpy as np
 from ratetable.profiles.ocp_cache import fast
 from ratetable.profiles.symbolic import SymbolicPlant
 
-__all__ = ["InverseDynamics", "inverse_dynamics", "steady_state", "mapped"]
+__all__ = ["InverseDynamics", "inverse_dynamics", "inverse_current", "steady_state", "mapped"]
 
 #: Newton iterations unrolled for the voltage.
 _NEWTON_V = 40
@@ -90,6 +104,53 @@ def _inverse_function(f_v: ca.Function, accel: ca.Function, n_p: int) -> ca.Func
                        ["phi", "w", "a", "j", "p"], ["i", "di", "v"])
 
 
+@functools.lru_cache(maxsize=4)
+def _inverse_parts(f_v: ca.Function, accel: ca.Function, n_p: int) -> tuple[ca.Function, ca.Function, ca.Function]:
+    """:func:`_inverse_function` in three pieces, the same expressions: ``start``, one Newton ``step`` for
+    ``v``, and the ``end`` (the residual check).
+
+    * ``start(phi, w, a, j, p) -> (i, di, v0, scale, bad_i, i_out)``: the current (NaN in ``i_out`` where it
+      does not reproduce ``a``), its rate and the first voltage iterate;
+    * ``step(v, phi, w, i, di, p) -> v - r/r'``;
+    * ``end(v, phi, w, i, di, scale, bad_i, p) -> v`` or NaN where the residual is above the tolerance.
+    """
+    phi, w, a, j = (ca.SX.sym(s) for s in ("phi", "w", "a", "j"))
+    p = ca.SX.sym("p", n_p)
+    i_sym = ca.SX.sym("i")
+    x_sym = ca.vertcat(phi, w, i_sym)
+    acc = accel(x_sym, p)
+    r_i = ca.Function("r_i", [i_sym, phi, w, a, p], [acc - a, ca.jacobian(acc, i_sym)])
+    i = ca.SX(0)
+    for _ in range(3):
+        r, d = r_i(i, phi, w, a, p)
+        i = i - r / d
+    x = ca.vertcat(phi, w, i)
+    acc_x = ca.substitute(acc, i_sym, i)
+    g = ca.Function("g", [x_sym, p], [ca.jacobian(acc, x_sym)])(x, p)
+    di = (j - g[0] * w - g[1] * a) / g[2]
+    v_sym = ca.SX.sym("v")
+    fi = f_v(x, v_sym, p)[2]
+    res_v = fi - di
+    dres_v = ca.jacobian(fi, v_sym)
+    r0, d0 = ca.substitute(res_v, v_sym, ca.SX(0)), ca.substitute(dres_v, v_sym, ca.SX(0))
+    scale = ca.fabs(di) + ca.fabs(r0) + 1.0
+    bad_i = ca.fabs(acc_x - a) > _TOL * (ca.fabs(a) + 1.0)
+    nan = ca.SX(np.nan)
+    start = ca.Function("inverse_start", [phi, w, a, j, p], [i, di, -r0 / d0, scale, bad_i, ca.if_else(bad_i, nan, i)],
+                        ["phi", "w", "a", "j", "p"], ["i", "di", "v0", "scale", "bad_i", "i_out"])
+    # the same residual as a function of the current and its rate given as numbers
+    i_in, di_in = ca.SX.sym("i_in"), ca.SX.sym("di_in")
+    fi_in = f_v(ca.vertcat(phi, w, i_in), v_sym, p)[2]
+    res_in, dres_in = fi_in - di_in, ca.jacobian(fi_in, v_sym)
+    step = ca.Function("inverse_step", [v_sym, phi, w, i_in, di_in, p], [v_sym - res_in / dres_in],
+                       ["v", "phi", "w", "i", "di", "p"], ["v_next"])
+    sc_in, bad_in = ca.SX.sym("scale"), ca.SX.sym("bad_i")
+    bad = ca.logic_or(ca.fabs(res_in) > _TOL * sc_in, bad_in)
+    end = ca.Function("inverse_end", [v_sym, phi, w, i_in, di_in, sc_in, bad_in, p], [ca.if_else(bad, nan, v_sym)],
+                      ["v", "phi", "w", "i", "di", "scale", "bad_i", "p"], ["v_out"])
+    return start, step, end
+
+
 #: Columns per mapped call: building ``fn.map(n)`` costs ~5 us per column (0.1 s at n = 21000, measured), so
 #: longer evaluations run in chunks of this many through one cached map.
 MAP_CHUNK = 1024
@@ -130,6 +191,8 @@ class _Chunked:
         # arguments without a column per evaluation are the same for all: shared, not mapped
         shared = tuple(sorted([k for k, a in enumerate(args) if not self._columns(a)]
                               + [self.fn.index_in(k) for k, a in kwargs.items() if not self._columns(a)]))
+        if not kwargs and len(args) == self.fn.n_in() and _bufferable(self.fn):
+            return self._buffered(args, shared)
         if self.n <= MAP_CHUNK:
             return _map(self.fn, self.n, shared)(*args, **kwargs)
         F, m = _map(self.fn, MAP_CHUNK, shared), MAP_CHUNK
@@ -145,6 +208,51 @@ class _Chunked:
         if isinstance(first, (tuple, list)):
             return [np.hstack([np.asarray(o[i])[:, :w] for o, w in parts]) for i in range(len(first))]
         return np.hstack([np.asarray(o)[:, :w] for o, w in parts])
+
+    def _buffered(self, args, shared):
+        """The same maps evaluated through function buffers: numpy in and out (one array per output)."""
+        fn, n = self.fn, self.n
+        m = min(n, MAP_CHUNK)
+        F = _map(fn, m, shared)
+        flat = []
+        for k, a in enumerate(args):
+            a = np.asarray(a, float)
+            if k in shared:
+                if a.size != fn.nnz_in(k):
+                    a = np.broadcast_to(a, fn.size_in(k))
+                flat.append(np.ravel(a, order="F"))
+            else:
+                flat.append(a)
+        outs = [np.empty((fn.size1_out(k), n * fn.size2_out(k))) for k in range(fn.n_out())]
+        buf, ev = F.buffer()
+        for lo in range(0, n, m):
+            hi = min(lo + m, n)
+            keep = []
+            for k, a in enumerate(flat):
+                if k in shared:
+                    part = a
+                else:
+                    part = a[:, lo:hi]
+                    if hi - lo < m:
+                        part = np.pad(part, ((0, 0), (0, m - (hi - lo))), mode="edge")
+                    part = np.ravel(part, order="F")
+                part = np.ascontiguousarray(part)
+                keep.append(part)
+                buf.set_arg(k, memoryview(part))
+            res = [np.empty(F.nnz_out(k)) for k in range(F.n_out())]
+            for k, r in enumerate(res):
+                buf.set_res(k, memoryview(r))
+            ev()
+            for k, r in enumerate(res):
+                c = fn.size2_out(k)
+                outs[k][:, lo * c:hi * c] = r.reshape(fn.size1_out(k), m * c, order="F")[:, :(hi - lo) * c]
+        return outs[0] if len(outs) == 1 else tuple(outs)
+
+
+def _bufferable(fn: ca.Function) -> bool:
+    """Dense inputs and outputs: the buffers hold the nonzeros, which are then all the values."""
+    return (all(fn.sparsity_in(k).is_dense() for k in range(fn.n_in()))
+            and all(fn.sparsity_out(k).is_dense() for k in range(fn.n_out())))
 
 
 def mapped(fn: ca.Function, n: int):
@@ -168,14 +276,47 @@ def inverse_dynamics(plant: SymbolicPlant, phi, w, a, j) -> InverseDynamics:
     -------
     InverseDynamics
         ``i`` [A], ``di`` [A/s], ``v`` [V]; NaN where the amplifier cannot
-        deliver the voltage.
+        deliver the voltage.  The values of :func:`_inverse_function` (the
+        Newton iterations for ``v`` stop where an iterate repeats, see the module).
     """
-    phi, w, a, j = np.broadcast_arrays(*(np.atleast_1d(np.asarray(z, float)) for z in (phi, w, a, j)))
+    phi, w, a, j = (z.ravel() for z in np.broadcast_arrays(*(np.atleast_1d(np.asarray(z, float))
+                                                             for z in (phi, w, a, j))))
     n = phi.size
-    fn = mapped(_inverse_function(plant.f_v, plant.accel, len(plant.p)), n)
-    # the parameter column is broadcast by the map
-    i, di, v = fn(phi.ravel()[None, :], w.ravel()[None, :], a.ravel()[None, :], j.ravel()[None, :], plant.p)
-    return InverseDynamics(np.asarray(i).ravel(), np.asarray(di).ravel(), np.asarray(v).ravel())
+    start, step, end = _inverse_parts(plant.f_v, plant.accel, len(plant.p))
+    i, di, v, scale, bad_i, i_out = (o.ravel() for o in mapped(start, n)(
+        phi[None, :], w[None, :], a[None, :], j[None, :], plant.p))
+    active = np.arange(n)
+    for _ in range(_NEWTON_V):
+        k = active
+        m = _padded_size(k.size)
+        kk = np.pad(k, (0, m - k.size), mode="edge")
+        nxt = mapped(step, m)(v[kk][None, :], phi[kk][None, :], w[kk][None, :], i[kk][None, :], di[kk][None, :],
+                              plant.p).ravel()[:k.size]
+        moved = nxt != v[k]
+        v[k] = nxt
+        active = k[moved]
+        if not active.size:
+            break
+    v = mapped(end, n)(v[None, :], phi[None, :], w[None, :], i[None, :], di[None, :], scale[None, :],
+                       bad_i[None, :], plant.p).ravel()
+    return InverseDynamics(i_out, di, v)
+
+
+def inverse_current(plant: SymbolicPlant, phi, w, a) -> np.ndarray:
+    """The current [A] that gives acceleration ``a`` at ``phi, w`` (:func:`inverse_dynamics`' ``i``, without ``v``)."""
+    phi, w, a = (z.ravel() for z in np.broadcast_arrays(*(np.atleast_1d(np.asarray(z, float)) for z in (phi, w, a))))
+    start = _inverse_parts(plant.f_v, plant.accel, len(plant.p))[0]
+    return mapped(start, phi.size)(phi[None, :], w[None, :], a[None, :], np.zeros((1, phi.size)), plant.p)[5].ravel()
+
+
+def _padded_size(n: int) -> int:
+    """``n`` rounded up to 16 times a power of two (at most :data:`MAP_CHUNK`, then its multiples): few map sizes."""
+    if n >= MAP_CHUNK:
+        return MAP_CHUNK * -(-n // MAP_CHUNK)
+    m = 16
+    while m < n:
+        m *= 2
+    return m
 
 
 def steady_state(plant: SymbolicPlant, w, phi=0.0) -> InverseDynamics:
