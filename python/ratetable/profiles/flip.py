@@ -50,7 +50,7 @@ import numpy as np
 from ratetable.profiles.errors import InfeasibleProfileError
 from ratetable.profiles.inverse import inverse_dynamics, mapped
 from ratetable.profiles.limits import Limits, angle_grid
-from ratetable.profiles.refine import flip_density, graded_times
+from ratetable.profiles.refine import flip_density, floor_rows, graded_rows
 from ratetable.profiles.symbolic import SymbolicPlant
 
 __all__ = ["LOW_SPEED_SCALES", "FLIP_INTERVALS", "Smoothing", "smoothed_plant", "tightened", "real_current",
@@ -163,49 +163,74 @@ def region(plant: SymbolicPlant, smooth: SymbolicPlant, limits: Limits, x, v) ->
     return out
 
 
+#: RK4 steps per call of the block function (:func:`_block_function`); :data:`SAMPLES` is a multiple of it.
+BLOCK = 16
+
+
 @functools.lru_cache(maxsize=8)
-def _interval_integrator(f_v: ca.Function, n_p: int, n_out: int) -> ca.Function:
-    """CVODES on one interval in normalised time ``s = (t - t0)/h``: ``(x0, [v0, v1, h, p]) -> x`` at ``n_out`` points."""
-    x = ca.SX.sym("x", 3)
-    s = ca.SX.sym("s")
-    q = ca.SX.sym("q", 3 + n_p)
-    ode = q[2] * f_v(x, q[0] + (q[1] - q[0]) * s, q[3:])
-    return ca.integrator("interval", "cvodes", {"x": x, "t": s, "p": q, "ode": ode}, 0.0,
-                         np.linspace(0.0, 1.0, n_out)[1:], {"abstol": 1e-14, "reltol": 1e-12})
+def _block_function(f_v: ca.Function, n_p: int) -> ca.Function:
+    """:data:`BLOCK` classical RK4 steps of ``h/SAMPLES`` under the linear voltage, from normalised time ``s0``.
 
+    ``(x0, v0, v1, h, s0, p) -> (x_end, X, F)``: ``X`` (3, BLOCK) the states at the steps' ends, ``F``
+    (3, BLOCK) the derivatives at their starts (each step's first stage).
+    """
+    x0 = ca.SX.sym("x0", 3)
+    v0, v1, h, s0 = (ca.SX.sym(n) for n in ("v0", "v1", "h", "s0"))
+    p = ca.SX.sym("p", n_p)
+    ds = 1.0 / SAMPLES
+    hs = h * ds
 
-def _padded(n: int) -> int:
-    """``n`` rounded up to a multiple of 16: few distinct map sizes, so the mapped functions are reused."""
-    return 16 * math.ceil(n / 16)
+    def f(xx, s):
+        return f_v(xx, v0 + (v1 - v0) * s, p)
+
+    x, xs, fs = x0, [], []
+    for m in range(BLOCK):
+        s = s0 + m * ds
+        # k1 = f(x, s); k2 = f(x + hs/2 k1, s + ds/2); k3 = f(x + hs/2 k2, s + ds/2); k4 = f(x + hs k3, s + ds)
+        k1 = f(x, s)
+        k2 = f(x + 0.5 * hs * k1, s + 0.5 * ds)
+        k3 = f(x + 0.5 * hs * k2, s + 0.5 * ds)
+        k4 = f(x + hs * k3, s + ds)
+        x = x + hs / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        xs.append(x)
+        fs.append(k1)
+    return ca.Function("rk4_block", [x0, v0, v1, h, s0, p], [x, ca.horzcat(*xs), ca.horzcat(*fs)],
+                       ["x0", "v0", "v1", "h", "s0", "p"], ["x_end", "X", "F"], {"cse": True})
 
 
 def _motion(smooth: SymbolicPlant, t, x, v, idx):
     """The smoothed model's motion over the intervals ``idx`` under the OCP's linear ``v``.
 
-    Each interval is integrated from its start node (CVODES, rtol 1e-12) to :data:`SAMPLES` + 1
-    points; the difference of its end from the next node (the OCP's own step error) is spread
-    linearly over the interval.  Returns the sample times (n, SAMPLES+1), states (3, n, SAMPLES+1)
-    and state derivatives (same shape).
+    Each interval is integrated from its start node by :data:`SAMPLES` classical RK4 steps (all
+    intervals at once, :data:`BLOCK` steps per call of one compiled function); the difference of its
+    end from the next node (the OCP's own step error) is spread linearly over the interval.  Returns
+    the sample times (n, SAMPLES+1), states (3, n, SAMPLES+1) and their time derivatives (same shape:
+    the model's at the integrated states plus the slope of the spread correction).
+
+    The states differ from an rtol 1e-12 CVODES run (the method before) by less than 1e-9 of their
+    scale on the bench's motions, a thousandth of the correction spread over the interval
+    (tests/profiles/test_flip.py).
     """
     n = idx.size
-    # one CVODES run per interval, none for padding: each run costs tens of ms, building a map of a new
-    # size ~5 us per column (the maps are cached by size)
-    m = n
-    pad = idx
-    F = mapped(_interval_integrator(smooth.f_v, len(smooth.p), SAMPLES + 1), m)
-    h = t[pad + 1] - t[pad]
-    q = np.vstack([v[pad], v[pad + 1], h, np.repeat(smooth.p[:, None], m, 1)])
-    xf = np.asarray(F(x0=x[:, pad], p=q)["xf"]).reshape(3, m, SAMPLES)[:, :n]
-    xs = np.concatenate([x[:, idx, None], xf], axis=2)
+    h = t[idx + 1] - t[idx]
+    blk = _block_function(smooth.f_v, len(smooth.p))
+    X = np.empty((3, n, SAMPLES + 1))
+    D = np.empty((3, n, SAMPLES + 1))
+    X[:, :, 0] = x[:, idx]
+    xb = x[:, idx]
+    F = mapped(blk, n)
+    for b in range(SAMPLES // BLOCK):
+        xb, Xb, Fb = F(xb, v[None, idx], v[None, idx + 1], h[None, :], b * BLOCK / SAMPLES, smooth.p)
+        lo = b * BLOCK
+        X[:, :, lo + 1:lo + BLOCK + 1] = Xb.reshape(3, n, BLOCK)
+        D[:, :, lo:lo + BLOCK] = Fb.reshape(3, n, BLOCK)
+    D[:, :, -1] = mapped(smooth.f_v, n)(xb, v[None, idx + 1], smooth.p)
     sgrid = np.linspace(0.0, 1.0, SAMPLES + 1)
-    xs += (x[:, idx + 1] - xs[:, :, -1])[:, :, None] * sgrid[None, None, :]
-    ts = t[idx, None] + (t[idx + 1] - t[idx])[:, None] * sgrid[None, :]
-    vs = v[idx, None] + (v[idx + 1] - v[idx])[:, None] * sgrid[None, :]
-    k = ts.size
-    dx = np.asarray(mapped(smooth.f_v, _padded(k))(
-        np.pad(xs.reshape(3, k), ((0, 0), (0, _padded(k) - k)), mode="edge"),
-        np.pad(vs.reshape(1, k), ((0, 0), (0, _padded(k) - k)), mode="edge"), smooth.p))[:, :k]
-    return ts, xs, dx.reshape(3, n, SAMPLES + 1)
+    err = x[:, idx + 1] - X[:, :, -1]
+    X += err[:, :, None] * sgrid[None, None, :]
+    D += (err / h[None, :])[:, :, None]
+    ts = t[idx, None] + h[:, None] * sgrid[None, :]
+    return ts, X, D
 
 
 def _hermite(tq, t0, t1, x0, x1, d0, d1):
@@ -214,6 +239,11 @@ def _hermite(tq, t0, t1, x0, x1, d0, d1):
     s = (tq - t0) / h
     h00, h10, h01, h11 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2, s**3 - s**2
     return h00 * x0 + h10 * h * d0 + h01 * x1 + h11 * h * d1
+
+
+def _padded(n: int) -> int:
+    """``n`` rounded up to a multiple of 16: few distinct map sizes, so the mapped functions are reused."""
+    return 16 * math.ceil(n / 16)
 
 
 def _eval(fn: ca.Function, *args):
@@ -259,28 +289,25 @@ def compensate(plant: SymbolicPlant, smoothing: Smoothing, limits: Limits, t, x,
     idx = np.flatnonzero(mask)
     ts, xs, dxs = _motion(smooth, t, x, v, idx)
     n_r, n_s = ts.shape
-    a_s = _eval(smooth.accel, xs.reshape(3, -1), smooth.p).reshape(n_r, n_s)
-    rho = flip_density(plant, xs[0].ravel(), xs[1].ravel(), a_s.ravel(), eps).reshape(n_r, n_s)
-    new_t, new_x = {}, {}
-    for r, k in enumerate(idx):
-        tn = graded_times(ts[r], rho[r], BASE_NODES / (t[k + 1] - t[k]))[1:-1]
-        # the samples around each new node, and the Hermite cubic through them
-        j = np.clip(np.searchsorted(ts[r], tn, side="right") - 1, 0, n_s - 2)
-        new_t[k] = tn
-        new_x[k] = _hermite(tn, ts[r, j], ts[r, j + 1], xs[:, r, j], xs[:, r, j + 1], dxs[:, r, j], dxs[:, r, j + 1])
-    ts_out, xs_out, vs_out = [t[:1]], [x[:, :1]], [v[:1]]
-    for k in range(t.size - 1):
-        if mask[k]:
-            tn = new_t[k]
-            ts_out.append(tn)
-            xs_out.append(new_x[k])
-            vs_out.append(v[k] + (v[k + 1] - v[k]) * (tn - t[k]) / (t[k + 1] - t[k]))
-        ts_out.append(t[k + 1:k + 2])
-        xs_out.append(x[:, k + 1:k + 2])
-        vs_out.append(v[k + 1:k + 2])
-    tt = np.concatenate(ts_out)
-    xx = np.hstack(xs_out)
-    v_ocp = np.concatenate(vs_out)
+    # the acceleration along the motion: the slope of its rate
+    rho = flip_density(plant, xs[0].ravel(), xs[1].ravel(), dxs[1].ravel(), eps).reshape(n_r, n_s)
+    # new nodes of every compensated interval at once (graded_times row by row, the same times)
+    rows, tn = graded_rows(ts, rho, BASE_NODES / (t[idx + 1] - t[idx]))
+    inner = np.ones(tn.size, bool)
+    ends = np.flatnonzero(np.diff(rows, prepend=-1, append=n_r))
+    inner[ends[:-1]] = inner[ends[1:] - 1] = False
+    rows, tn = rows[inner], tn[inner]
+    # the samples around each new node, and the Hermite cubic through them
+    j = floor_rows(ts, rows, tn)
+    x_new = _hermite(tn, ts[rows, j], ts[rows, j + 1], xs[:, rows, j], xs[:, rows, j + 1], dxs[:, rows, j],
+                     dxs[:, rows, j + 1])
+    k = idx[rows]
+    v_new = v[k] + (v[k + 1] - v[k]) * (tn - t[k]) / (t[k + 1] - t[k])
+    # the nodes in time order: node k, then the new nodes of interval k
+    order = np.argsort(np.r_[np.arange(t.size, dtype=float), k + 0.5], kind="stable")
+    tt = np.r_[t, tn][order]
+    xx = np.hstack([x, x_new])[:, order]
+    v_ocp = np.r_[v, v_new][order]
     aa = _eval(smooth.accel, xx, smooth.p).ravel()
     jj = _eval(smooth.jerk, xx, v_ocp[None, :], smooth.p).ravel()
     # the real model's inverse on the compensated intervals (ends included); the OCP's voltage elsewhere

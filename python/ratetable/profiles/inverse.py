@@ -45,6 +45,8 @@ __all__ = ["InverseDynamics", "inverse_dynamics", "inverse_current", "steady_sta
 
 #: Newton iterations unrolled for the voltage.
 _NEWTON_V = 40
+#: Longest cycle of the Newton iterates (in their last bits) detected before all _NEWTON_V are run.
+_CYCLE = 8
 #: Relative residual above which the inverse is reported as NaN.
 _TOL = 1e-9
 
@@ -214,41 +216,45 @@ class _Chunked:
         fn, n = self.fn, self.n
         m = min(n, MAP_CHUNK)
         F = _map(fn, m, shared)
+        nnz_in, size_in, size_out = _shapes(fn)
         flat = []
         for k, a in enumerate(args):
             a = np.asarray(a, float)
             if k in shared:
-                if a.size != fn.nnz_in(k):
-                    a = np.broadcast_to(a, fn.size_in(k))
-                flat.append(np.ravel(a, order="F"))
-            else:
-                flat.append(a)
-        outs = [np.empty((fn.size1_out(k), n * fn.size2_out(k))) for k in range(fn.n_out())]
+                if a.size != nnz_in[k]:
+                    a = np.broadcast_to(a, size_in[k])
+                a = np.ascontiguousarray(np.ravel(a, order="F"))
+            flat.append(a)
+        outs = [np.empty((r, n * c)) for r, c in size_out]
         buf, ev = F.buffer()
         for lo in range(0, n, m):
             hi = min(lo + m, n)
             keep = []
             for k, a in enumerate(flat):
-                if k in shared:
-                    part = a
-                else:
-                    part = a[:, lo:hi]
+                if k not in shared:
+                    a = a[:, lo:hi]
                     if hi - lo < m:
-                        part = np.pad(part, ((0, 0), (0, m - (hi - lo))), mode="edge")
-                    part = np.ravel(part, order="F")
-                part = np.ascontiguousarray(part)
-                keep.append(part)
-                buf.set_arg(k, memoryview(part))
-            res = [np.empty(F.nnz_out(k)) for k in range(F.n_out())]
+                        a = np.pad(a, ((0, 0), (0, m - (hi - lo))), mode="edge")
+                    a = np.ascontiguousarray(a.ravel() if a.shape[0] == 1 else np.ravel(a, order="F"))
+                keep.append(a)
+                buf.set_arg(k, memoryview(a))
+            res = [np.empty(r * c * m) for r, c in size_out]
             for k, r in enumerate(res):
                 buf.set_res(k, memoryview(r))
             ev()
-            for k, r in enumerate(res):
-                c = fn.size2_out(k)
-                outs[k][:, lo * c:hi * c] = r.reshape(fn.size1_out(k), m * c, order="F")[:, :(hi - lo) * c]
+            for k, (r, c) in enumerate(size_out):
+                outs[k][:, lo * c:hi * c] = res[k].reshape(r, m * c, order="F")[:, :(hi - lo) * c]
         return outs[0] if len(outs) == 1 else tuple(outs)
 
 
+@functools.lru_cache(maxsize=256)
+def _shapes(fn: ca.Function):
+    """Nonzeros and shapes of ``fn``'s inputs, shapes of its outputs (SWIG calls, so looked up once)."""
+    return ([fn.nnz_in(k) for k in range(fn.n_in())], [fn.size_in(k) for k in range(fn.n_in())],
+            [fn.size_out(k) for k in range(fn.n_out())])
+
+
+@functools.lru_cache(maxsize=256)
 def _bufferable(fn: ca.Function) -> bool:
     """Dense inputs and outputs: the buffers hold the nonzeros, which are then all the values."""
     return (all(fn.sparsity_in(k).is_dense() for k in range(fn.n_in()))
@@ -285,16 +291,26 @@ def inverse_dynamics(plant: SymbolicPlant, phi, w, a, j) -> InverseDynamics:
     start, step, end = _inverse_parts(plant.f_v, plant.accel, len(plant.p))
     i, di, v, scale, bad_i, i_out = (o.ravel() for o in mapped(start, n)(
         phi[None, :], w[None, :], a[None, :], j[None, :], plant.p))
+    # v_k for k = 1.._NEWTON_V, column by column: a column stops when an iterate repeats one of the
+    # _CYCLE before it (a fixed point, or a cycle whose iterate number _NEWTON_V is then known)
+    hist = [v.copy()]
     active = np.arange(n)
-    for _ in range(_NEWTON_V):
+    for it in range(1, _NEWTON_V + 1):
         k = active
         m = _padded_size(k.size)
-        kk = np.pad(k, (0, m - k.size), mode="edge")
+        kk = np.pad(k, (0, m - k.size), mode="edge") if m > k.size else k
         nxt = mapped(step, m)(v[kk][None, :], phi[kk][None, :], w[kk][None, :], i[kk][None, :], di[kk][None, :],
                               plant.p).ravel()[:k.size]
-        moved = nxt != v[k]
         v[k] = nxt
-        active = k[moved]
+        hist.append(v.copy())
+        done = np.isnan(nxt) & np.isnan(hist[it - 1][k])  # NaN stays NaN
+        for period in range(1, min(_CYCLE, it) + 1):
+            now = ~done & (nxt == hist[it - period][k])
+            if now.any():
+                # periodic from it - period on: v_N = v_(it - period + (N - it) mod period)
+                v[k[now]] = hist[it - period + (_NEWTON_V - it) % period][k[now]]
+                done |= now
+        active = k[~done]
         if not active.size:
             break
     v = mapped(end, n)(v[None, :], phi[None, :], w[None, :], i[None, :], di[None, :], scale[None, :],

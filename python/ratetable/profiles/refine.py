@@ -38,8 +38,8 @@ from ratetable.profiles.limits import Limits
 from ratetable.profiles.profile import hermite
 from ratetable.profiles.symbolic import SymbolicPlant
 
-__all__ = ["flip_density", "jerk_tolerance", "graded_times", "resolution", "sample_motion", "SAMPLES",
-           "REFINE_JERK_FRACTION"]
+__all__ = ["flip_density", "jerk_tolerance", "graded_times", "graded_rows", "floor_rows", "resolution", "sample_motion",
+           "SAMPLES", "REFINE_JERK_FRACTION"]
 
 #: Target of the missed jerk, as a fraction of a finite jerk limit.
 REFINE_JERK_FRACTION = 0.01
@@ -122,3 +122,50 @@ def graded_times(t_samples, rho, rho_base: float, widen: float = 0.0) -> np.ndar
     ts = np.asarray(t_samples, float)
     d = np.maximum(_widened(ts, np.asarray(rho, float), widen), rho_base)
     return _equidistribute(ts, d, max(1, math.ceil(_count(ts, d) - 1e-9)))
+
+
+def graded_rows(t_samples, rho, rho_base) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`graded_times` of every row at once (``widen = 0``): the same node times, bit for bit.
+
+    Parameters
+    ----------
+    t_samples, rho : (R, S) sample times [s] (increasing along each row) and densities [1/s].
+    rho_base : (R,) base density per row [1/s].
+
+    Returns
+    -------
+    (rows, times) : (M,) the row of each node and its time; each row's nodes in increasing order, ends
+    included (the rows in order).
+    """
+    ts = np.asarray(t_samples, float)
+    d = np.maximum(np.asarray(rho, float), np.asarray(rho_base, float)[:, None])
+    inc = 0.5 * (d[:, 1:] + d[:, :-1]) * np.diff(ts, axis=1)
+    # the count as _count's np.sum (pairwise), the cumulative as _equidistribute's np.cumsum (sequential)
+    N = np.maximum(1, np.ceil(np.sum(inc, axis=1) - 1e-9).astype(int))
+    cum = np.concatenate([np.zeros((ts.shape[0], 1)), np.cumsum(inc, axis=1)], axis=1)
+    cum *= (N / cum[:, -1])[:, None]
+    rows = np.repeat(np.arange(ts.shape[0]), N + 1)
+    first = np.r_[0, np.cumsum(N + 1)[:-1]]
+    m = (np.arange(rows.size) - first[rows]).astype(float)
+    # np.interp(m, cum[r], ts[r]): j with cum[j] <= m < cum[j+1], the slope form of numpy's interp
+    j = floor_rows(cum, rows, m)
+    x0, x1 = cum[rows, j], cum[rows, j + 1]
+    f0, f1 = ts[rows, j], ts[rows, j + 1]
+    slope = (f1 - f0) / (x1 - x0)
+    tn = np.where(x0 == m, f0, slope * (m - x0) + f0)
+    tn[first] = ts[:, 0]
+    tn[first + N] = ts[:, -1]
+    return rows, tn
+
+
+def floor_rows(table, rows, q) -> np.ndarray:
+    """``clip(searchsorted(table[r], q, side="right") - 1, 0, S - 2)`` for each query ``q`` and its row ``r``.
+
+    ``table`` (R, S) increasing along each row; a binary search of all queries at once.
+    """
+    lo, hi = np.zeros(rows.size, int), np.full(rows.size, table.shape[1] - 1)
+    while np.any(hi - lo > 1):  # table[lo] <= q (or lo = 0), and q < table[hi] or hi the last sample
+        mid = (lo + hi) // 2
+        le = table[rows, mid] <= q
+        lo, hi = np.where(le, mid, lo), np.where(le, hi, mid)
+    return lo
