@@ -41,3 +41,22 @@ def test_vectorised_stiffness_equals_column_by_column(plant):
     # the current's fold-back makes the stiffness vary over decades: a check that could fail on a mixed-up column
     assert np.ptp(np.log10(ref)) > 0.3
     assert np.array_equal(got, ref)
+
+
+def test_inverse_dynamics_equals_the_unrolled_newton_bit_for_bit(plant):
+    # the Newton iterations for v stop per column where an iterate repeats (a fixed point or a cycle):
+    # the values of the unrolled function (all _NEWTON_V iterations) to the bit, NaN where either is NaN
+    rng = np.random.default_rng(5)
+    n = MAP_CHUNK + 500
+    phi, w = rng.uniform(0, 2 * np.pi, n), rng.uniform(-6, 6, n)
+    a, j = rng.uniform(-40, 40, n), rng.uniform(-3000, 3000, n)
+    a[:3] = [1e4, -1e4, 0.0]  # out of the amplifier's reach, and a rest
+    w[2] = 0.0
+    got = inverse.inverse_dynamics(plant, phi, w, a, j)
+    unrolled = inverse._inverse_function(plant.f_v, plant.accel, len(plant.p))
+    ref = [np.asarray(r).ravel() for r in unrolled.map(n, "serial")(phi[None], w[None], a[None], j[None],
+                                                                      np.repeat(plant.p[:, None], n, 1))]
+    for g, r in zip((got.i, got.di, got.v), ref):
+        assert np.array_equal(g, r, equal_nan=True)
+    assert 0 < np.isnan(got.v).sum() < n  # both branches are exercised
+    assert np.array_equal(inverse.inverse_current(plant, phi, w, a), ref[0], equal_nan=True)

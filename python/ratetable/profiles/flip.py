@@ -48,7 +48,7 @@ import casadi as ca
 import numpy as np
 
 from ratetable.profiles.errors import InfeasibleProfileError
-from ratetable.profiles.inverse import inverse_dynamics, mapped
+from ratetable.profiles.inverse import inverse_current, inverse_dynamics, mapped
 from ratetable.profiles.limits import Limits, angle_grid
 from ratetable.profiles.refine import flip_density, floor_rows, graded_rows
 from ratetable.profiles.symbolic import SymbolicPlant
@@ -132,7 +132,7 @@ def _smoothed_plant(plant: SymbolicPlant, limits: Limits) -> Smoothing | None:
 
 def real_current(plant: SymbolicPlant, x, a) -> np.ndarray:
     """The real model's current [A] that gives acceleration ``a`` at the angles and rates of ``x`` (3, n)."""
-    return inverse_dynamics(plant, x[0], x[1], a, 0.0).i
+    return inverse_current(plant, x[0], x[1], a)
 
 
 def tightened(limits: Limits, smoothing: Smoothing) -> Limits:

@@ -97,21 +97,43 @@ def angle_grid(n: int = 2048) -> np.ndarray:
     return np.linspace(0.0, 2 * np.pi, n, endpoint=False)
 
 
+#: _holding results by (model, parameter values, rate): a steady state over 2048 angles each.
+_HOLD_CACHE: dict[tuple, tuple[float, bool, float]] = {}
+#: Most entries of _HOLD_CACHE (the oldest goes first).
+HOLD_CACHE_SIZE = 256
+
+
+def _holding(plant: SymbolicPlant, w: float) -> tuple[float, bool, float]:
+    """Largest steady-state ``|i|`` [A] over the angles, whether every voltage is reachable, largest ``|v|`` [V]."""
+    key = (id(plant.model), plant.p.tobytes(), float(w))
+    hit = _HOLD_CACHE.get(key)
+    if hit is not None:
+        return hit
+    ss = steady_state(plant, w, angle_grid())
+    out = _HOLD_CACHE[key] = (float(np.nanmax(np.abs(ss.i))), bool(np.all(ss.ok)), float(np.max(np.abs(ss.v))))
+    if len(_HOLD_CACHE) > HOLD_CACHE_SIZE:
+        _HOLD_CACHE.pop(next(iter(_HOLD_CACHE)))
+    return out
+
+
 def check_rate_holdable(plant: SymbolicPlant, limits: Limits, w: float, what: str = "rate") -> None:
-    """Raise :class:`InfeasibleProfileError` if rate ``w`` [rad/s] cannot be held at every angle."""
+    """Raise :class:`InfeasibleProfileError` if rate ``w`` [rad/s] cannot be held at every angle.
+
+    The steady state over the angles depends on the model and the rate only: it is kept per
+    ``(model, parameter values, rate)`` (the last :data:`HOLD_CACHE_SIZE`), so a repeated rate (the
+    common start at rest) costs no model evaluation.
+    """
     if abs(w) > limits.w_max:
         raise InfeasibleProfileError(f"{what} {w:.6g} rad/s exceeds the {limits.describe('rate')}", ["rate"])
-    ss = steady_state(plant, w, angle_grid())
-    i_need = np.nanmax(np.abs(ss.i))
+    i_need, all_ok, v_need = _holding(plant, w)
     if i_need > limits.i_max:
         raise InfeasibleProfileError(
             f"holding the {what} {w:.6g} rad/s needs up to {i_need:.4g} A against friction and cogging; "
             f"the {limits.describe('current')} binds", ["current"])
-    if not np.all(ss.ok):
+    if not all_ok:
         raise InfeasibleProfileError(
             f"holding the {what} {w:.6g} rad/s needs more than the amplifier's voltage asymptote "
             f"(V_max = {plant.param('V_max'):.4g} V); the voltage limit binds", ["voltage"])
-    v_need = np.max(np.abs(ss.v))
     if v_need > limits.v_max:
         raise InfeasibleProfileError(
             f"holding the {what} {w:.6g} rad/s needs up to {v_need:.4g} V (back-EMF and IR drop); "
