@@ -11,7 +11,8 @@ of the solution.  Printed per kind:
   wait``, the default here, waits for the compiler; run the benchmark twice
   to see both);
 * mean / median / p95 / p99 / max wall time per later solve, its IPOPT share
-  and iterations;
+  and iterations, and the time outside the IPOPT call (mean / p99: the
+  checks, bounds, guess and the friction flip's compensation around it);
 * the baseline in the same process: the same requests solved cold (no warm
   start, problem already built), and the ratio warm / cold.
 
@@ -84,6 +85,9 @@ def report(kind, first, later, cold) -> None:
           f"p95 {np.percentile(w, 95):.3f} s, p99 {np.percentile(w, 99):.3f} s, max {w.max():.3f} s")
     print(f"    IPOPT mean {ip.mean():.3f} s, median {np.median(ip):.3f} s; iterations mean {it.mean():.1f}, "
           f"p95 {np.percentile(it, 95):.0f}; cold re-solves after a bad warm start: {int((ns > 1).sum())}")
+    out = w - ip
+    print(f"    outside IPOPT: mean {out.mean():.3f} s, p99 {np.percentile(out, 99):.3f} s, max {out.max():.3f} s "
+          "(checks, bounds, guess, the friction flip's compensation; target ~0.1 s)")
     print(f"    under 0.5 s: {100 * np.mean(w < 0.5):.1f} % of later solves")
     figure(f"profiles {kind}: later solves under 0.5 s", round(100 * float(np.mean(w < 0.5)), 1), "%",
            target=">= 99", met=bool(np.mean(w < 0.5) >= 0.99))
@@ -92,6 +96,8 @@ def report(kind, first, later, cold) -> None:
     figure(f"profiles {kind}: later solves p50 / p99 / max",
            f"{np.median(w):.3f} / {np.percentile(w, 99):.3f} / {w.max():.3f}", "s", target="p99 < 0.5, max < 1",
            met=bool(np.percentile(w, 99) < 0.5 and w.max() < 1.0))
+    figure(f"profiles {kind}: later solves outside IPOPT mean / p99", f"{out.mean():.3f} / {np.percentile(out, 99):.3f}",
+           "s", target="mean <= 0.1", met=bool(out.mean() <= 0.1))
     figure(f"profiles {kind}: first solve (largest size)", round(max(r[1] for r in first), 2), "s",
            note="solver " + "/".join(sorted({r[-1] for r in first})))
     cw, cip, cit = cold.T

@@ -100,7 +100,7 @@ def test_rk4_motion_matches_a_tight_cvodes_run(plant):
     corr = x[:, idx + 1] - ref[:, :, -1]  # the node mismatch both spread linearly over the interval
     ref += corr[:, :, None] * np.linspace(0.0, 1.0, flip.SAMPLES + 1)
     scale = np.max(np.abs(x), axis=1)[:, None, None]
-    # stated tolerance: 1e-9 of each state's scale (measured 3e-11 on the bench's motions); the spread
+    # stated tolerance: 1e-9 of each state's scale (measured 4e-10 on the bench's motions); the spread
     # correction (the nodes' own integration error) is far larger, so the method is not what limits the motion
     assert np.max(np.abs(X - ref) / scale) < 1e-9
     assert np.max(np.abs(corr)) > 1e3 * np.max(np.abs(X - ref))

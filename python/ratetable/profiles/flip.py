@@ -26,12 +26,16 @@ How
    :func:`tightened`).
 2. The motion the OCP found is the motion to fly.  Where the two models'
    accelerations or jerks differ (:func:`region`), the motion is integrated
-   accurately (CVODES, rtol 1e-12) on the smoothed model with the OCP's
-   voltage, sampled on nodes graded where the *real* friction flips
-   (:func:`ratetable.profiles.refine.flip_density`), and its feed-forward is
-   the *real* model's inverse dynamics (:mod:`ratetable.profiles.inverse`):
-   the voltage that makes the real table follow it (:func:`compensate`).
-   Elsewhere the two models agree and the OCP's nodes and voltage are kept.
+   accurately on the smoothed model with the OCP's voltage (classical RK4,
+   32 steps per interval, all intervals at once in one compiled function,
+   :func:`_motion`: within 4e-10 of an rtol 1e-12 CVODES run, the method
+   before, at a twentieth of its cost), sampled on nodes graded where the
+   *real* friction flips (:func:`ratetable.profiles.refine.flip_density`,
+   :func:`~ratetable.profiles.refine.graded_rows`: every interval at once),
+   and its feed-forward is the *real* model's inverse dynamics
+   (:mod:`ratetable.profiles.inverse`): the voltage that makes the real
+   table follow it (:func:`compensate`).  Elsewhere the two models agree and
+   the OCP's nodes and voltage are kept.
 
 So the real table's motion is the OCP's motion, whose current,
 acceleration and jerk the OCP constrained, and nothing is re-solved.  The
@@ -163,21 +167,26 @@ def region(plant: SymbolicPlant, smooth: SymbolicPlant, limits: Limits, x, v) ->
     return out
 
 
-#: RK4 steps per call of the block function (:func:`_block_function`); :data:`SAMPLES` is a multiple of it.
+#: Samples per RK4 step of the compensated motion: the samples between step ends are the cubic Hermite
+#: through the ends' states and derivatives.  Measured against an rtol 1e-12 CVODES run (the bench's
+#: motions, relative to each state's scale): 1 sample per step 3e-11, 2: 4.5e-11, 4: 4e-10, 8: 7e-9.
+SAMPLES_PER_STEP = 4
+#: RK4 steps per call of the block function (:func:`_block_function`).
 BLOCK = 16
 
 
 @functools.lru_cache(maxsize=8)
 def _block_function(f_v: ca.Function, n_p: int) -> ca.Function:
-    """:data:`BLOCK` classical RK4 steps of ``h/SAMPLES`` under the linear voltage, from normalised time ``s0``.
+    """:data:`BLOCK` classical RK4 steps of ``h / steps`` under the linear voltage, from normalised time ``s0``.
 
     ``(x0, v0, v1, h, s0, p) -> (x_end, X, F)``: ``X`` (3, BLOCK) the states at the steps' ends, ``F``
-    (3, BLOCK) the derivatives at their starts (each step's first stage).
+    (3, BLOCK) the derivatives at their starts (each step's first stage); ``steps = SAMPLES /
+    SAMPLES_PER_STEP`` per interval.
     """
     x0 = ca.SX.sym("x0", 3)
     v0, v1, h, s0 = (ca.SX.sym(n) for n in ("v0", "v1", "h", "s0"))
     p = ca.SX.sym("p", n_p)
-    ds = 1.0 / SAMPLES
+    ds = SAMPLES_PER_STEP / SAMPLES
     hs = h * ds
 
     def f(xx, s):
@@ -201,30 +210,44 @@ def _block_function(f_v: ca.Function, n_p: int) -> ca.Function:
 def _motion(smooth: SymbolicPlant, t, x, v, idx):
     """The smoothed model's motion over the intervals ``idx`` under the OCP's linear ``v``.
 
-    Each interval is integrated from its start node by :data:`SAMPLES` classical RK4 steps (all
-    intervals at once, :data:`BLOCK` steps per call of one compiled function); the difference of its
-    end from the next node (the OCP's own step error) is spread linearly over the interval.  Returns
-    the sample times (n, SAMPLES+1), states (3, n, SAMPLES+1) and their time derivatives (same shape:
-    the model's at the integrated states plus the slope of the spread correction).
+    Each interval is integrated from its start node by ``SAMPLES / SAMPLES_PER_STEP`` classical RK4
+    steps (all intervals at once, :data:`BLOCK` steps per call of one compiled function), and
+    sampled at :data:`SAMPLES` + 1 points (the cubic Hermite through the steps' ends between them);
+    the difference of its end from the next node (the OCP's own step error) is spread linearly over
+    the interval.  Returns the sample times (n, SAMPLES+1), states (3, n, SAMPLES+1) and their time
+    derivatives (same shape: the model's at the steps' ends, the Hermite's between, plus the slope of
+    the spread correction).
 
-    The states differ from an rtol 1e-12 CVODES run (the method before) by less than 1e-9 of their
-    scale on the bench's motions, a thousandth of the correction spread over the interval
-    (tests/profiles/test_flip.py).
+    The states differ from one CVODES run per interval at rtol 1e-12 (the method before, twenty times
+    slower) by at most 4e-10 of their scale on the bench's motions; the spread correction is 1e-8 to
+    2e-4 of it (tests/profiles/test_flip.py).
     """
     n = idx.size
     h = t[idx + 1] - t[idx]
+    steps = SAMPLES // SAMPLES_PER_STEP
     blk = _block_function(smooth.f_v, len(smooth.p))
+    Xk = np.empty((3, n, steps + 1))
+    Fk = np.empty((3, n, steps + 1))
+    Xk[:, :, 0] = xb = x[:, idx]
+    F = mapped(blk, n)
+    for b in range(steps // BLOCK):
+        xb, Xb, Fb = F(xb, v[None, idx], v[None, idx + 1], h[None, :], b * BLOCK / steps, smooth.p)
+        lo = b * BLOCK
+        Xk[:, :, lo + 1:lo + BLOCK + 1] = Xb.reshape(3, n, BLOCK)
+        Fk[:, :, lo:lo + BLOCK] = Fb.reshape(3, n, BLOCK)
+    Fk[:, :, -1] = mapped(smooth.f_v, n)(xb, v[None, idx + 1], smooth.p)
+    # the samples: Hermite cubic on each step (exactly the step's end values at th = 0)
+    th = np.arange(SAMPLES_PER_STEP) / SAMPLES_PER_STEP
+    hs = (h / steps)[None, :, None, None]
+    x0, x1 = Xk[:, :, :-1, None], Xk[:, :, 1:, None]
+    f0, f1 = hs * Fk[:, :, :-1, None], hs * Fk[:, :, 1:, None]
     X = np.empty((3, n, SAMPLES + 1))
     D = np.empty((3, n, SAMPLES + 1))
-    X[:, :, 0] = x[:, idx]
-    xb = x[:, idx]
-    F = mapped(blk, n)
-    for b in range(SAMPLES // BLOCK):
-        xb, Xb, Fb = F(xb, v[None, idx], v[None, idx + 1], h[None, :], b * BLOCK / SAMPLES, smooth.p)
-        lo = b * BLOCK
-        X[:, :, lo + 1:lo + BLOCK + 1] = Xb.reshape(3, n, BLOCK)
-        D[:, :, lo:lo + BLOCK] = Fb.reshape(3, n, BLOCK)
-    D[:, :, -1] = mapped(smooth.f_v, n)(xb, v[None, idx + 1], smooth.p)
+    X[:, :, :-1] = ((2 * th**3 - 3 * th**2 + 1) * x0 + (th**3 - 2 * th**2 + th) * f0 + (-2 * th**3 + 3 * th**2) * x1
+                    + (th**3 - th**2) * f1).reshape(3, n, SAMPLES)
+    D[:, :, :-1] = (((6 * th**2 - 6 * th) * x0 + (3 * th**2 - 4 * th + 1) * f0 + (-6 * th**2 + 6 * th) * x1
+                     + (3 * th**2 - 2 * th) * f1) / hs).reshape(3, n, SAMPLES)
+    X[:, :, -1], D[:, :, -1] = Xk[:, :, -1], Fk[:, :, -1]
     sgrid = np.linspace(0.0, 1.0, SAMPLES + 1)
     err = x[:, idx + 1] - X[:, :, -1]
     X += err[:, :, None] * sgrid[None, None, :]

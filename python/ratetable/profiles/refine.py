@@ -19,7 +19,10 @@ density that keeps that below ``eps`` [rad/s^3] is
     ``rho(t) = sqrt(|d^3 accel/dw^3| |a|^3 / (8 eps))``   [nodes/s],
 
 differentiated from the model (nothing here knows the friction law).
-:func:`graded_times` places nodes with density ``max(rho, rho_base)``.  Used
+:func:`graded_times` places nodes with density ``max(rho, rho_base)``;
+:func:`graded_rows` does it for many intervals at once (numpy over all rows,
+the same node times bit for bit: the compensation grades a hundred or more
+intervals per profile).  Used
 where a motion is prescribed and its ``v_ff`` is the model's inverse: the
 sine's body and the compensated part of an OCP's motion
 (:mod:`ratetable.profiles.flip`).
