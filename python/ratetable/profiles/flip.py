@@ -152,6 +152,11 @@ def _scales(limits: Limits, a, j):
 
 def region(plant: SymbolicPlant, smooth: SymbolicPlant, limits: Limits, x, v) -> np.ndarray:
     """Intervals (bool, (N,)) where the two models differ at either end or a neighbour's (states ``x`` (3, N+1))."""
+    return _region(plant, smooth, limits, x, v)[0]
+
+
+def _region(plant: SymbolicPlant, smooth: SymbolicPlant, limits: Limits, x, v):
+    """:func:`region`, and the smoothed model's acceleration and jerk at the nodes it evaluated."""
     n = x.shape[1]
     P, S = plant.p, smooth.p  # shared by every column
     a_r = np.asarray(mapped(plant.accel, n)(x, P)).ravel()
@@ -164,7 +169,7 @@ def region(plant: SymbolicPlant, smooth: SymbolicPlant, limits: Limits, x, v) ->
     out = iv.copy()
     out[1:] |= iv[:-1]
     out[:-1] |= iv[1:]
-    return out
+    return out, a_s, j_s
 
 
 #: Samples per RK4 step of the compensated motion: the samples between step ends are the cubic Hermite
@@ -300,13 +305,11 @@ def compensate(plant: SymbolicPlant, smoothing: Smoothing, limits: Limits, t, x,
     smooth = smoothing.plant
     t, v = np.asarray(t, float), np.asarray(v, float)
     x = np.asarray(x, float)
-    P = smooth.p  # shared by every column
-    a_nodes = np.asarray(mapped(smooth.accel, t.size)(x, P)).ravel()
-    mask = region(plant, smooth, limits, x, v)
+    # the smoothed model's acceleration and jerk at the nodes: the region test's own evaluations
+    mask, a_nodes, j_nodes = _region(plant, smooth, limits, x, v)
     peaks = {"current": 0.0, "voltage": 0.0}
     if not mask.any():
         return t, x[0], x[1], a_nodes, v, peaks
-    j_nodes = np.asarray(mapped(smooth.jerk, t.size)(x, v[None, :], P)).ravel()
     a_sc, j_sc = _scales(limits, a_nodes, j_nodes)
     eps = FLIP_JERK_FRACTION * j_sc
     idx = np.flatnonzero(mask)
