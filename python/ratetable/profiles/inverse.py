@@ -12,11 +12,14 @@ found from the model's own equations (no second copy of the physics):
   so the iterates approach from inside and never overshoot).
 
 The Newton iterations for ``v`` run column by column until an iterate
-repeats exactly (a fixed point: every later iterate is the same number) or
-:data:`_NEWTON_V` of them have run (:func:`inverse_dynamics`): the values of
-the fully unrolled function (:func:`_inverse_function`, kept as the
-reference; equal bit for bit, tests/profiles/test_maps.py) at about a tenth of
-its cost, since most columns repeat after 3-6 iterations.
+repeats one of the :data:`_CYCLE` before it exactly (a fixed point, or a
+cycle in the last bits: the map is deterministic, so every later iterate,
+the :data:`_NEWTON_V`-th included, is then known) or :data:`_NEWTON_V` of
+them have run (:func:`inverse_dynamics`): the values of the fully unrolled
+function (:func:`_inverse_function`, kept as the reference; equal bit for
+bit, tests/profiles/test_maps.py), with most columns done after 2-3
+iterations instead of 40 (1.7x faster over 800 columns measured: the start,
+the current's Newton and its rate, is now most of the cost).
 
 Evaluation
 ----------
