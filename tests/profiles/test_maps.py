@@ -43,11 +43,12 @@ def test_vectorised_stiffness_equals_column_by_column(plant):
     assert np.array_equal(got, ref)
 
 
-def test_inverse_dynamics_equals_the_unrolled_newton_bit_for_bit(plant):
+@pytest.mark.parametrize("n", [inverse.UNROLLED_BELOW - 1, MAP_CHUNK + 500])
+def test_inverse_dynamics_equals_the_unrolled_newton_bit_for_bit(plant, n):
     # the Newton iterations for v stop per column where an iterate repeats (a fixed point or a cycle):
     # the values of the unrolled function (all _NEWTON_V iterations) to the bit, NaN where either is NaN
+    # (below UNROLLED_BELOW columns the unrolled function itself runs)
     rng = np.random.default_rng(5)
-    n = MAP_CHUNK + 500
     phi, w = rng.uniform(0, 2 * np.pi, n), rng.uniform(-6, 6, n)
     a, j = rng.uniform(-40, 40, n), rng.uniform(-3000, 3000, n)
     a[:3] = [1e4, -1e4, 0.0]  # out of the amplifier's reach, and a rest

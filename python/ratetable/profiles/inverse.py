@@ -48,6 +48,9 @@ __all__ = ["InverseDynamics", "inverse_dynamics", "inverse_current", "steady_sta
 
 #: Newton iterations unrolled for the voltage.
 _NEWTON_V = 40
+#: Below this many columns inverse_dynamics calls the unrolled function once (the same values): the
+#: iterations' calls cost ~0.3-1 ms each at load 5, the unrolled function ~16 us per column.
+UNROLLED_BELOW = 128
 #: Longest cycle of the Newton iterates (in their last bits) detected before all _NEWTON_V are run.
 _CYCLE = 8
 #: Relative residual above which the inverse is reported as NaN.
@@ -291,6 +294,11 @@ def inverse_dynamics(plant: SymbolicPlant, phi, w, a, j) -> InverseDynamics:
     phi, w, a, j = (z.ravel() for z in np.broadcast_arrays(*(np.atleast_1d(np.asarray(z, float))
                                                              for z in (phi, w, a, j))))
     n = phi.size
+    if n < UNROLLED_BELOW:
+        # few columns: one call of the unrolled function costs less than the calls of the iterations
+        fn = mapped(_inverse_function(plant.f_v, plant.accel, len(plant.p)), n)
+        i, di, v = fn(phi[None, :], w[None, :], a[None, :], j[None, :], plant.p)
+        return InverseDynamics(np.asarray(i).ravel(), np.asarray(di).ravel(), np.asarray(v).ravel())
     start, step, end = _inverse_parts(plant.f_v, plant.accel, len(plant.p))
     i, di, v, scale, bad_i, i_out = (o.ravel() for o in mapped(start, n)(
         phi[None, :], w[None, :], a[None, :], j[None, :], plant.p))
