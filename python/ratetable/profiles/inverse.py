@@ -221,7 +221,7 @@ class _Chunked:
     def _buffered(self, args, shared):
         """The same maps evaluated through function buffers: numpy in and out (one array per output)."""
         fn, n = self.fn, self.n
-        m = min(n, MAP_CHUNK)
+        m = max(1, min(n, MAP_CHUNK))
         F = _map(fn, m, shared)
         nnz_in, size_in, size_out = _shapes(fn)
         flat = []
@@ -233,6 +233,8 @@ class _Chunked:
                 a = np.ascontiguousarray(np.ravel(a, order="F"))
             flat.append(a)
         outs = [np.empty((r, n * c)) for r, c in size_out]
+        if n == 0:
+            return outs[0] if len(outs) == 1 else tuple(outs)
         buf, ev = F.buffer()
         for lo in range(0, n, m):
             hi = min(lo + m, n)
