@@ -28,8 +28,9 @@ How
    accelerations or jerks differ (:func:`region`), the motion is integrated
    accurately on the smoothed model with the OCP's voltage (classical RK4,
    32 steps per interval, all intervals at once in one compiled function,
-   :func:`_motion`: within 4e-10 of an rtol 1e-12 CVODES run, the method
-   before, at a twentieth of its cost), sampled on nodes graded where the
+   :func:`_motion`: within 4e-10 of an rtol 1e-12 CVODES run per interval,
+   the method before: 0.26 s per min-jerk request at load 1.7 against
+   0.02-0.05 s at load 3-5.5), sampled on nodes graded where the
    *real* friction flips (:func:`ratetable.profiles.refine.flip_density`,
    :func:`~ratetable.profiles.refine.graded_rows`: every interval at once),
    and its feed-forward is the *real* model's inverse dynamics
@@ -223,9 +224,10 @@ def _motion(smooth: SymbolicPlant, t, x, v, idx):
     derivatives (same shape: the model's at the steps' ends, the Hermite's between, plus the slope of
     the spread correction).
 
-    The states differ from one CVODES run per interval at rtol 1e-12 (the method before, twenty times
-    slower) by at most 4e-10 of their scale on the bench's motions; the spread correction is 1e-8 to
-    2e-4 of it (tests/profiles/test_flip.py).
+    The states differ from one CVODES run per interval at rtol 1e-12 (the method before: ~1.4 ms per
+    interval, ~100 steps each, mostly the integrator's per-step overhead) by at most 4e-10 of their
+    scale on the bench's motions; the spread correction is 1e-8 to 2e-4 of it
+    (tests/profiles/test_flip.py).
     """
     n = idx.size
     h = t[idx + 1] - t[idx]
