@@ -96,8 +96,8 @@ def report(kind, first, later, cold) -> None:
     figure(f"profiles {kind}: later solves p50 / p99 / max",
            f"{np.median(w):.3f} / {np.percentile(w, 99):.3f} / {w.max():.3f}", "s", target="p99 < 0.5, max < 1",
            met=bool(np.percentile(w, 99) < 0.5 and w.max() < 1.0))
-    figure(f"profiles {kind}: later solves outside IPOPT mean / p99", f"{out.mean():.3f} / {np.percentile(out, 99):.3f}",
-           "s", target="mean <= 0.1", met=bool(out.mean() <= 0.1))
+    figure(f"profiles {kind}: later solves outside IPOPT mean / p99",
+           f"{out.mean():.3f} / {np.percentile(out, 99):.3f}", "s", target="mean <= 0.1", met=bool(out.mean() <= 0.1))
     figure(f"profiles {kind}: first solve (largest size)", round(max(r[1] for r in first), 2), "s",
            note="solver " + "/".join(sorted({r[-1] for r in first})))
     cw, cip, cit = cold.T
