@@ -26,12 +26,17 @@ How
    :func:`tightened`).
 2. The motion the OCP found is the motion to fly.  Where the two models'
    accelerations or jerks differ (:func:`region`), the motion is integrated
-   accurately (CVODES, rtol 1e-12) on the smoothed model with the OCP's
-   voltage, sampled on nodes graded where the *real* friction flips
-   (:func:`ratetable.profiles.refine.flip_density`), and its feed-forward is
-   the *real* model's inverse dynamics (:mod:`ratetable.profiles.inverse`):
-   the voltage that makes the real table follow it (:func:`compensate`).
-   Elsewhere the two models agree and the OCP's nodes and voltage are kept.
+   accurately on the smoothed model with the OCP's voltage (classical RK4,
+   32 steps per interval, all intervals at once in one compiled function,
+   :func:`_motion`: within 4e-10 of an rtol 1e-12 CVODES run per interval,
+   the method before: 0.26 s per min-jerk request at load 1.7 against
+   0.02-0.05 s at load 3-5.5), sampled on nodes graded where the
+   *real* friction flips (:func:`ratetable.profiles.refine.flip_density`,
+   :func:`~ratetable.profiles.refine.graded_rows`: every interval at once),
+   and its feed-forward is the *real* model's inverse dynamics
+   (:mod:`ratetable.profiles.inverse`): the voltage that makes the real
+   table follow it (:func:`compensate`).  Elsewhere the two models agree and
+   the OCP's nodes and voltage are kept.
 
 So the real table's motion is the OCP's motion, whose current,
 acceleration and jerk the OCP constrained, and nothing is re-solved.  The
@@ -48,9 +53,9 @@ import casadi as ca
 import numpy as np
 
 from ratetable.profiles.errors import InfeasibleProfileError
-from ratetable.profiles.inverse import inverse_dynamics, mapped
+from ratetable.profiles.inverse import inverse_current, inverse_dynamics, mapped
 from ratetable.profiles.limits import Limits, angle_grid
-from ratetable.profiles.refine import flip_density, graded_times
+from ratetable.profiles.refine import flip_density, floor_rows, graded_rows
 from ratetable.profiles.symbolic import SymbolicPlant
 
 __all__ = ["LOW_SPEED_SCALES", "FLIP_INTERVALS", "Smoothing", "smoothed_plant", "tightened", "real_current",
@@ -132,7 +137,7 @@ def _smoothed_plant(plant: SymbolicPlant, limits: Limits) -> Smoothing | None:
 
 def real_current(plant: SymbolicPlant, x, a) -> np.ndarray:
     """The real model's current [A] that gives acceleration ``a`` at the angles and rates of ``x`` (3, n)."""
-    return inverse_dynamics(plant, x[0], x[1], a, 0.0).i
+    return inverse_current(plant, x[0], x[1], a)
 
 
 def tightened(limits: Limits, smoothing: Smoothing) -> Limits:
@@ -148,6 +153,11 @@ def _scales(limits: Limits, a, j):
 
 def region(plant: SymbolicPlant, smooth: SymbolicPlant, limits: Limits, x, v) -> np.ndarray:
     """Intervals (bool, (N,)) where the two models differ at either end or a neighbour's (states ``x`` (3, N+1))."""
+    return _region(plant, smooth, limits, x, v)[0]
+
+
+def _region(plant: SymbolicPlant, smooth: SymbolicPlant, limits: Limits, x, v):
+    """:func:`region`, and the smoothed model's acceleration and jerk at the nodes it evaluated."""
     n = x.shape[1]
     P, S = plant.p, smooth.p  # shared by every column
     a_r = np.asarray(mapped(plant.accel, n)(x, P)).ravel()
@@ -160,52 +170,97 @@ def region(plant: SymbolicPlant, smooth: SymbolicPlant, limits: Limits, x, v) ->
     out = iv.copy()
     out[1:] |= iv[:-1]
     out[:-1] |= iv[1:]
-    return out
+    return out, a_s, j_s
+
+
+#: Samples per RK4 step of the compensated motion: the samples between step ends are the cubic Hermite
+#: through the ends' states and derivatives.  Measured against an rtol 1e-12 CVODES run (the bench's
+#: motions, relative to each state's scale): 1 sample per step 3e-11, 2: 4.5e-11, 4: 4e-10, 8: 7e-9.
+SAMPLES_PER_STEP = 4
+#: RK4 steps per call of the block function (:func:`_block_function`).
+BLOCK = 16
 
 
 @functools.lru_cache(maxsize=8)
-def _interval_integrator(f_v: ca.Function, n_p: int, n_out: int) -> ca.Function:
-    """CVODES on one interval in normalised time ``s = (t - t0)/h``: ``(x0, [v0, v1, h, p]) -> x`` at ``n_out`` points."""
-    x = ca.SX.sym("x", 3)
-    s = ca.SX.sym("s")
-    q = ca.SX.sym("q", 3 + n_p)
-    ode = q[2] * f_v(x, q[0] + (q[1] - q[0]) * s, q[3:])
-    return ca.integrator("interval", "cvodes", {"x": x, "t": s, "p": q, "ode": ode}, 0.0,
-                         np.linspace(0.0, 1.0, n_out)[1:], {"abstol": 1e-14, "reltol": 1e-12})
+def _block_function(f_v: ca.Function, n_p: int) -> ca.Function:
+    """:data:`BLOCK` classical RK4 steps of ``h / steps`` under the linear voltage, from normalised time ``s0``.
 
+    ``(x0, v0, v1, h, s0, p) -> (x_end, X, F)``: ``X`` (3, BLOCK) the states at the steps' ends, ``F``
+    (3, BLOCK) the derivatives at their starts (each step's first stage); ``steps = SAMPLES /
+    SAMPLES_PER_STEP`` per interval.
+    """
+    x0 = ca.SX.sym("x0", 3)
+    v0, v1, h, s0 = (ca.SX.sym(n) for n in ("v0", "v1", "h", "s0"))
+    p = ca.SX.sym("p", n_p)
+    ds = SAMPLES_PER_STEP / SAMPLES
+    hs = h * ds
 
-def _padded(n: int) -> int:
-    """``n`` rounded up to a multiple of 16: few distinct map sizes, so the mapped functions are reused."""
-    return 16 * math.ceil(n / 16)
+    def f(xx, s):
+        return f_v(xx, v0 + (v1 - v0) * s, p)
+
+    x, xs, fs = x0, [], []
+    for m in range(BLOCK):
+        s = s0 + m * ds
+        # k1 = f(x, s); k2 = f(x + hs/2 k1, s + ds/2); k3 = f(x + hs/2 k2, s + ds/2); k4 = f(x + hs k3, s + ds)
+        k1 = f(x, s)
+        k2 = f(x + 0.5 * hs * k1, s + 0.5 * ds)
+        k3 = f(x + 0.5 * hs * k2, s + 0.5 * ds)
+        k4 = f(x + hs * k3, s + ds)
+        x = x + hs / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        xs.append(x)
+        fs.append(k1)
+    return ca.Function("rk4_block", [x0, v0, v1, h, s0, p], [x, ca.horzcat(*xs), ca.horzcat(*fs)],
+                       ["x0", "v0", "v1", "h", "s0", "p"], ["x_end", "X", "F"], {"cse": True})
 
 
 def _motion(smooth: SymbolicPlant, t, x, v, idx):
     """The smoothed model's motion over the intervals ``idx`` under the OCP's linear ``v``.
 
-    Each interval is integrated from its start node (CVODES, rtol 1e-12) to :data:`SAMPLES` + 1
-    points; the difference of its end from the next node (the OCP's own step error) is spread
-    linearly over the interval.  Returns the sample times (n, SAMPLES+1), states (3, n, SAMPLES+1)
-    and state derivatives (same shape).
+    Each interval is integrated from its start node by ``SAMPLES / SAMPLES_PER_STEP`` classical RK4
+    steps (all intervals at once, :data:`BLOCK` steps per call of one compiled function), and
+    sampled at :data:`SAMPLES` + 1 points (the cubic Hermite through the steps' ends between them);
+    the difference of its end from the next node (the OCP's own step error) is spread linearly over
+    the interval.  Returns the sample times (n, SAMPLES+1), states (3, n, SAMPLES+1) and their time
+    derivatives (same shape: the model's at the steps' ends, the Hermite's between, plus the slope of
+    the spread correction).
+
+    The states differ from one CVODES run per interval at rtol 1e-12 (the method before: ~1.4 ms per
+    interval, ~100 steps each, mostly the integrator's per-step overhead) by at most 4e-10 of their
+    scale on the bench's motions; the spread correction is 1e-8 to 2e-4 of it
+    (tests/profiles/test_flip.py).
     """
     n = idx.size
-    # one CVODES run per interval, none for padding: each run costs tens of ms, building a map of a new
-    # size ~5 us per column (the maps are cached by size)
-    m = n
-    pad = idx
-    F = mapped(_interval_integrator(smooth.f_v, len(smooth.p), SAMPLES + 1), m)
-    h = t[pad + 1] - t[pad]
-    q = np.vstack([v[pad], v[pad + 1], h, np.repeat(smooth.p[:, None], m, 1)])
-    xf = np.asarray(F(x0=x[:, pad], p=q)["xf"]).reshape(3, m, SAMPLES)[:, :n]
-    xs = np.concatenate([x[:, idx, None], xf], axis=2)
+    h = t[idx + 1] - t[idx]
+    steps = SAMPLES // SAMPLES_PER_STEP
+    blk = _block_function(smooth.f_v, len(smooth.p))
+    Xk = np.empty((3, n, steps + 1))
+    Fk = np.empty((3, n, steps + 1))
+    Xk[:, :, 0] = xb = x[:, idx]
+    F = mapped(blk, n)
+    for b in range(steps // BLOCK):
+        xb, Xb, Fb = F(xb, v[None, idx], v[None, idx + 1], h[None, :], b * BLOCK / steps, smooth.p)
+        lo = b * BLOCK
+        Xk[:, :, lo + 1:lo + BLOCK + 1] = Xb.reshape(3, n, BLOCK)
+        Fk[:, :, lo:lo + BLOCK] = Fb.reshape(3, n, BLOCK)
+    Fk[:, :, -1] = mapped(smooth.f_v, n)(xb, v[None, idx + 1], smooth.p)
+    # the samples: Hermite cubic on each step (exactly the step's end values at th = 0)
+    th = np.arange(SAMPLES_PER_STEP) / SAMPLES_PER_STEP
+    hs = (h / steps)[None, :, None, None]
+    x0, x1 = Xk[:, :, :-1, None], Xk[:, :, 1:, None]
+    f0, f1 = hs * Fk[:, :, :-1, None], hs * Fk[:, :, 1:, None]
+    X = np.empty((3, n, SAMPLES + 1))
+    D = np.empty((3, n, SAMPLES + 1))
+    X[:, :, :-1] = ((2 * th**3 - 3 * th**2 + 1) * x0 + (th**3 - 2 * th**2 + th) * f0 + (-2 * th**3 + 3 * th**2) * x1
+                    + (th**3 - th**2) * f1).reshape(3, n, SAMPLES)
+    D[:, :, :-1] = (((6 * th**2 - 6 * th) * x0 + (3 * th**2 - 4 * th + 1) * f0 + (-6 * th**2 + 6 * th) * x1
+                     + (3 * th**2 - 2 * th) * f1) / hs).reshape(3, n, SAMPLES)
+    X[:, :, -1], D[:, :, -1] = Xk[:, :, -1], Fk[:, :, -1]
     sgrid = np.linspace(0.0, 1.0, SAMPLES + 1)
-    xs += (x[:, idx + 1] - xs[:, :, -1])[:, :, None] * sgrid[None, None, :]
-    ts = t[idx, None] + (t[idx + 1] - t[idx])[:, None] * sgrid[None, :]
-    vs = v[idx, None] + (v[idx + 1] - v[idx])[:, None] * sgrid[None, :]
-    k = ts.size
-    dx = np.asarray(mapped(smooth.f_v, _padded(k))(
-        np.pad(xs.reshape(3, k), ((0, 0), (0, _padded(k) - k)), mode="edge"),
-        np.pad(vs.reshape(1, k), ((0, 0), (0, _padded(k) - k)), mode="edge"), smooth.p))[:, :k]
-    return ts, xs, dx.reshape(3, n, SAMPLES + 1)
+    err = x[:, idx + 1] - X[:, :, -1]
+    X += err[:, :, None] * sgrid[None, None, :]
+    D += (err / h[None, :])[:, :, None]
+    ts = t[idx, None] + h[:, None] * sgrid[None, :]
+    return ts, X, D
 
 
 def _hermite(tq, t0, t1, x0, x1, d0, d1):
@@ -214,6 +269,11 @@ def _hermite(tq, t0, t1, x0, x1, d0, d1):
     s = (tq - t0) / h
     h00, h10, h01, h11 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2, s**3 - s**2
     return h00 * x0 + h10 * h * d0 + h01 * x1 + h11 * h * d1
+
+
+def _padded(n: int) -> int:
+    """``n`` rounded up to a multiple of 16: few distinct map sizes, so the mapped functions are reused."""
+    return 16 * math.ceil(n / 16)
 
 
 def _eval(fn: ca.Function, *args):
@@ -247,40 +307,35 @@ def compensate(plant: SymbolicPlant, smoothing: Smoothing, limits: Limits, t, x,
     smooth = smoothing.plant
     t, v = np.asarray(t, float), np.asarray(v, float)
     x = np.asarray(x, float)
-    P = smooth.p  # shared by every column
-    a_nodes = np.asarray(mapped(smooth.accel, t.size)(x, P)).ravel()
-    mask = region(plant, smooth, limits, x, v)
+    # the smoothed model's acceleration and jerk at the nodes: the region test's own evaluations
+    mask, a_nodes, j_nodes = _region(plant, smooth, limits, x, v)
     peaks = {"current": 0.0, "voltage": 0.0}
     if not mask.any():
         return t, x[0], x[1], a_nodes, v, peaks
-    j_nodes = np.asarray(mapped(smooth.jerk, t.size)(x, v[None, :], P)).ravel()
     a_sc, j_sc = _scales(limits, a_nodes, j_nodes)
     eps = FLIP_JERK_FRACTION * j_sc
     idx = np.flatnonzero(mask)
     ts, xs, dxs = _motion(smooth, t, x, v, idx)
     n_r, n_s = ts.shape
-    a_s = _eval(smooth.accel, xs.reshape(3, -1), smooth.p).reshape(n_r, n_s)
-    rho = flip_density(plant, xs[0].ravel(), xs[1].ravel(), a_s.ravel(), eps).reshape(n_r, n_s)
-    new_t, new_x = {}, {}
-    for r, k in enumerate(idx):
-        tn = graded_times(ts[r], rho[r], BASE_NODES / (t[k + 1] - t[k]))[1:-1]
-        # the samples around each new node, and the Hermite cubic through them
-        j = np.clip(np.searchsorted(ts[r], tn, side="right") - 1, 0, n_s - 2)
-        new_t[k] = tn
-        new_x[k] = _hermite(tn, ts[r, j], ts[r, j + 1], xs[:, r, j], xs[:, r, j + 1], dxs[:, r, j], dxs[:, r, j + 1])
-    ts_out, xs_out, vs_out = [t[:1]], [x[:, :1]], [v[:1]]
-    for k in range(t.size - 1):
-        if mask[k]:
-            tn = new_t[k]
-            ts_out.append(tn)
-            xs_out.append(new_x[k])
-            vs_out.append(v[k] + (v[k + 1] - v[k]) * (tn - t[k]) / (t[k + 1] - t[k]))
-        ts_out.append(t[k + 1:k + 2])
-        xs_out.append(x[:, k + 1:k + 2])
-        vs_out.append(v[k + 1:k + 2])
-    tt = np.concatenate(ts_out)
-    xx = np.hstack(xs_out)
-    v_ocp = np.concatenate(vs_out)
+    # the acceleration along the motion: the slope of its rate
+    rho = flip_density(plant, xs[0].ravel(), xs[1].ravel(), dxs[1].ravel(), eps).reshape(n_r, n_s)
+    # new nodes of every compensated interval at once (graded_times row by row, the same times)
+    rows, tn = graded_rows(ts, rho, BASE_NODES / (t[idx + 1] - t[idx]))
+    inner = np.ones(tn.size, bool)
+    ends = np.flatnonzero(np.diff(rows, prepend=-1, append=n_r))
+    inner[ends[:-1]] = inner[ends[1:] - 1] = False
+    rows, tn = rows[inner], tn[inner]
+    # the samples around each new node, and the Hermite cubic through them
+    j = floor_rows(ts, rows, tn)
+    x_new = _hermite(tn, ts[rows, j], ts[rows, j + 1], xs[:, rows, j], xs[:, rows, j + 1], dxs[:, rows, j],
+                     dxs[:, rows, j + 1])
+    k = idx[rows]
+    v_new = v[k] + (v[k + 1] - v[k]) * (tn - t[k]) / (t[k + 1] - t[k])
+    # the nodes in time order: node k, then the new nodes of interval k
+    order = np.argsort(np.r_[np.arange(t.size, dtype=float), k + 0.5], kind="stable")
+    tt = np.r_[t, tn][order]
+    xx = np.hstack([x, x_new])[:, order]
+    v_ocp = np.r_[v, v_new][order]
     aa = _eval(smooth.accel, xx, smooth.p).ravel()
     jj = _eval(smooth.jerk, xx, v_ocp[None, :], smooth.p).ravel()
     # the real model's inverse on the compensated intervals (ends included); the OCP's voltage elsewhere
