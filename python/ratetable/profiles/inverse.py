@@ -71,8 +71,11 @@ class InverseDynamics:
         return np.isfinite(self.v) & np.isfinite(self.i)
 
 
-@functools.lru_cache(maxsize=4)
-def _inverse_function(f_v: ca.Function, accel: ca.Function, n_p: int) -> ca.Function:
+def _inverse_setup(f_v: ca.Function, accel: ca.Function, n_p: int):
+    """The inverse's symbols and expressions shared by :func:`_inverse_function` and :func:`_inverse_parts`
+    (the same graph, so their values agree bit for bit): ``(phi, w, a, j, p, i, acc_x, di, v_sym, res_v,
+    dres_v)`` -- the current ``i`` (Newton from 0), the acceleration it gives ``acc_x``, its rate ``di``, and
+    the voltage residual ``res_v(v_sym)`` with its derivative."""
     phi, w, a, j = (ca.SX.sym(s) for s in ("phi", "w", "a", "j"))
     p = ca.SX.sym("p", n_p)
     i_sym = ca.SX.sym("i")
@@ -91,8 +94,12 @@ def _inverse_function(f_v: ca.Function, accel: ca.Function, n_p: int) -> ca.Func
     di = (j - g[0] * w - g[1] * a) / g[2]
     v_sym = ca.SX.sym("v")
     fi = f_v(x, v_sym, p)[2]
-    res_v = fi - di
-    dres_v = ca.jacobian(fi, v_sym)
+    return phi, w, a, j, p, i, acc_x, di, v_sym, fi - di, ca.jacobian(fi, v_sym)
+
+
+@functools.lru_cache(maxsize=4)
+def _inverse_function(f_v: ca.Function, accel: ca.Function, n_p: int) -> ca.Function:
+    phi, w, a, j, p, i, acc_x, di, v_sym, res_v, dres_v = _inverse_setup(f_v, accel, n_p)
 
     def r_v(val):
         return ca.substitute(res_v, v_sym, val), ca.substitute(dres_v, v_sym, val)
@@ -123,24 +130,7 @@ def _inverse_parts(f_v: ca.Function, accel: ca.Function, n_p: int) -> tuple[ca.F
     * ``step(v, phi, w, i, di, p) -> v - r/r'``;
     * ``end(v, phi, w, i, di, scale, bad_i, p) -> v`` or NaN where the residual is above the tolerance.
     """
-    phi, w, a, j = (ca.SX.sym(s) for s in ("phi", "w", "a", "j"))
-    p = ca.SX.sym("p", n_p)
-    i_sym = ca.SX.sym("i")
-    x_sym = ca.vertcat(phi, w, i_sym)
-    acc = accel(x_sym, p)
-    r_i = ca.Function("r_i", [i_sym, phi, w, a, p], [acc - a, ca.jacobian(acc, i_sym)])
-    i = ca.SX(0)
-    for _ in range(3):
-        r, d = r_i(i, phi, w, a, p)
-        i = i - r / d
-    x = ca.vertcat(phi, w, i)
-    acc_x = ca.substitute(acc, i_sym, i)
-    g = ca.Function("g", [x_sym, p], [ca.jacobian(acc, x_sym)])(x, p)
-    di = (j - g[0] * w - g[1] * a) / g[2]
-    v_sym = ca.SX.sym("v")
-    fi = f_v(x, v_sym, p)[2]
-    res_v = fi - di
-    dres_v = ca.jacobian(fi, v_sym)
+    phi, w, a, j, p, i, acc_x, di, v_sym, res_v, dres_v = _inverse_setup(f_v, accel, n_p)
     r0, d0 = ca.substitute(res_v, v_sym, ca.SX(0)), ca.substitute(dres_v, v_sym, ca.SX(0))
     scale = ca.fabs(di) + ca.fabs(r0) + 1.0
     bad_i = ca.fabs(acc_x - a) > _TOL * (ca.fabs(a) + 1.0)
