@@ -26,6 +26,10 @@ which is also the cold initial guess and the horizon that sets the number of
 substeps.  A solution slower than that S-curve is a local minimum from a bad
 warm start and is re-solved cold.
 
+Closed forms first: where the optimum is known (the S-curve at the time lower bound, the quintic, the
+quintic rises at the acceleration limit) and meets every limit, it is returned as a prescribed motion
+without an OCP (:mod:`ratetable.profiles.closed_form`; ``method="ocp"`` solves the OCP anyway).
+
 Limits between nodes: where the rate comes near zero the friction flips
 faster than a node spacing, so the OCP is solved on a model whose friction
 is smoothed and the real model's inverse dynamics gives ``v_ff`` where the
@@ -436,9 +440,10 @@ def _snap_cost(res: OcpResult) -> float:
 def _min_jerk_ocp(plant, limits, x0, j0, term, T, N, what, warm, key, guess_tr, snap_bound=None, method="auto"):
     """A min-jerk change from the real model's state ``x0``: (result, solves, n_sub, smoothing, profile, peaks).
 
-    With ``method`` ``'auto'`` and no ``N``, the quintic through the end values when it meets every limit
-    (:mod:`ratetable.profiles.closed_form`; ``result`` is then a :class:`~ratetable.profiles.closed_form.ClosedForm`,
-    no solves, ``n_sub`` 0); else the OCP.
+    With ``method`` ``'auto'`` and no ``N``, the quintic through the end values when it meets every limit,
+    or (rest to rest) the optimum at the acceleration limit (:func:`~ratetable.profiles.closed_form.plateau_pieces`)
+    when that meets every other limit (:mod:`ratetable.profiles.closed_form`; ``result`` is then a
+    :class:`~ratetable.profiles.closed_form.ClosedForm`, no solves, ``n_sub`` 0); else the OCP.
     """
     if method == "auto" and N is None:
         a0 = float(np.asarray(plant.accel(x0, plant.p)).ravel()[0])
@@ -496,7 +501,8 @@ def min_jerk(plant: SymbolicPlant, w0: float, w1: float, T: float, limits: Limit
     ``T / N <= L/R``; ``phi0``, ``warm`` as for :func:`min_time`.  ``T`` below the hand lower bound raises
     :class:`InfeasibleProfileError` naming the limits that set the bound.  ``method`` ``'auto'`` (default)
     returns the quintic through the end values when it meets every limit along its motion (it is then
-    the optimum, :mod:`ratetable.profiles.closed_form`), else solves the OCP; ``'ocp'`` always solves it.
+    the optimum, :mod:`ratetable.profiles.closed_form`), or, when only the acceleration limit stops it, the
+    optimum at that limit if it meets every other; else it solves the OCP; ``'ocp'`` always solves it.
     """
     _check_method(method)
     limits = limits or Limits.from_plant(plant)
