@@ -50,7 +50,8 @@ import numpy as np
 from ratetable.profiles.flip import LOW_SPEED_SCALES
 from ratetable.profiles.inverse import inverse_dynamics
 from ratetable.profiles.kinematics import _phases
-from ratetable.profiles.limits import LIMIT_NAMES, Limits
+from ratetable.profiles.limits import LIMIT_NAMES, Limits, violations
+from ratetable.profiles.limits import peaks as limit_peaks
 from ratetable.profiles.profile import Profile, integrate_rate
 from ratetable.profiles.refine import flip_density, graded_times, jerk_tolerance
 from ratetable.profiles.symbolic import SymbolicPlant
@@ -220,12 +221,6 @@ def motion_nodes(plant: SymbolicPlant, limits: Limits, pieces: list[Piece]) -> l
     return out
 
 
-def _limit_peaks(inv, w, a, j) -> dict[str, float]:
-    return {"voltage": float(np.max(np.abs(inv.v))), "current": float(np.max(np.abs(inv.i))),
-            "acceleration": float(np.max(np.abs(a))), "jerk": float(np.max(np.abs(j))),
-            "rate": float(np.max(np.abs(w)))}
-
-
 def closed_form_profile(plant: SymbolicPlant, limits: Limits, pieces: list[Piece], status: str):
     """The profile of a closed-form motion and its peaks, or None when it breaks a limit.
 
@@ -250,7 +245,7 @@ def closed_form_profile(plant: SymbolicPlant, limits: Limits, pieces: list[Piece
     inv = inverse_dynamics(plant, phi, w, a, j)
     if not np.all(inv.ok):
         return None
-    peaks = _limit_peaks(inv, w, a, j)
+    peaks = limit_peaks(inv.i, inv.v, a, j, w)
     # the midpoints of the intervals next to a node near the current or voltage limit
     close = (np.abs(inv.i) > NEAR_LIMIT * limits.i_max) | (np.abs(inv.v) > NEAR_LIMIT * limits.v_max)
     if close.any():
@@ -263,9 +258,9 @@ def closed_form_profile(plant: SymbolicPlant, limits: Limits, pieces: list[Piece
         inv_m = inverse_dynamics(plant, *mp)
         if not np.all(inv_m.ok):
             return None
-        pk_m = _limit_peaks(inv_m, mp[1], mp[2], mp[3])
+        pk_m = limit_peaks(inv_m.i, inv_m.v, mp[2], mp[3], mp[1])
         peaks = {n: max(peaks[n], pk_m[n]) for n in LIMIT_NAMES}
-    if any(peaks[n] > limits.value(n) * (1 + LIMIT_RTOL) for n in LIMIT_NAMES):
+    if violations(peaks, limits, LIMIT_RTOL):
         return None
     cf = ClosedForm(t, np.vstack([phi, w, inv.i]), inv.v, a, j, float(t[-1] - t[0]), status)
     prof = Profile(t, integrate_rate(t, w, a, phi[0]), w, a, inv.v)

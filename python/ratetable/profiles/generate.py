@@ -52,7 +52,8 @@ from ratetable.profiles.errors import InfeasibleProfileError, ProfileSolverError
 from ratetable.profiles.inverse import inverse_dynamics
 from ratetable.profiles.kinematics import Trajectory, quintic_from, quintic_to, scurve, scurve_time, smoothstep
 from ratetable.profiles.limits import (LIMIT_NAMES, Limits, check_rate_holdable, current_limited_acceleration,
-                                       time_lower_bound)
+                                       time_lower_bound, violations)
+from ratetable.profiles.limits import peaks as limit_peaks
 from ratetable.profiles.ocp import OcpResult, get_problem, substeps_for
 from ratetable.profiles.profile import Profile, integrate_rate
 from ratetable.profiles.flip import Smoothing, compensate, real_current, smoothed_plant, tightened
@@ -175,14 +176,8 @@ def _check_method(method: str) -> None:
         raise ConfigError(f"profile method must be one of {', '.join(METHODS)}, got {method!r}")
 
 
-def _peaks(motion_i, motion_v, a, j, w) -> dict[str, float]:
-    return {"voltage": float(np.max(np.abs(motion_v))), "current": float(np.max(np.abs(motion_i))),
-            "acceleration": float(np.max(np.abs(a))), "jerk": float(np.max(np.abs(j))),
-            "rate": float(np.max(np.abs(w)))}
-
-
-def _violations(peaks: dict[str, float], limits: Limits, rtol: float = LIMIT_RTOL) -> list[str]:
-    return [n for n in LIMIT_NAMES if peaks[n] > limits.value(n) * (1 + rtol)]
+def _violations(pk: dict[str, float], limits: Limits, rtol: float = LIMIT_RTOL) -> list[str]:
+    return violations(pk, limits, rtol)
 
 
 def check_motion(plant: SymbolicPlant, limits: Limits, traj: Trajectory, what: str):
@@ -191,7 +186,7 @@ def check_motion(plant: SymbolicPlant, limits: Limits, traj: Trajectory, what: s
     Returns the :class:`~ratetable.profiles.inverse.InverseDynamics` at the samples.
     """
     inv = inverse_dynamics(plant, traj.phi, traj.w, traj.a, traj.j)
-    pk = _peaks(np.nan_to_num(inv.i), np.nan_to_num(inv.v), traj.a, traj.j, traj.w)
+    pk = limit_peaks(np.nan_to_num(inv.i), np.nan_to_num(inv.v), traj.a, traj.j, traj.w)
     bad = _violations(pk, limits)
     details = [f"needs {pk[n]:.4g} against the {limits.describe(n)}" for n in bad]
     if not np.all(inv.ok):
@@ -542,7 +537,7 @@ def _merge_peaks(*dicts):
 
 def _hold_profile(plant, limits, traj: Trajectory, what: str) -> tuple[Profile, dict]:
     inv = check_motion(plant, limits, traj, what)
-    return Profile(traj.t, traj.phi, traj.w, traj.a, inv.v), _peaks(inv.i, inv.v, traj.a, traj.j, traj.w)
+    return Profile(traj.t, traj.phi, traj.w, traj.a, inv.v), limit_peaks(inv.i, inv.v, traj.a, traj.j, traj.w)
 
 
 def dwell(plant: SymbolicPlant, rate: float, duration: float, limits: Limits | None = None, *, w0: float = 0.0,

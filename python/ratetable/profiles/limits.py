@@ -37,7 +37,7 @@ from ratetable.profiles.kinematics import scurve_time
 from ratetable.profiles.symbolic import SymbolicPlant
 
 __all__ = ["Limits", "LIMIT_NAMES", "DEFAULT_MARGIN", "angle_grid", "check_rate_holdable",
-           "current_limited_acceleration", "time_lower_bound"]
+           "current_limited_acceleration", "time_lower_bound", "peaks", "violations"]
 
 LIMIT_NAMES = ("voltage", "current", "acceleration", "jerk", "rate")
 #: Fraction of the amplifier's V_max and I_max the profiles may use.
@@ -86,6 +86,18 @@ class Limits:
 
     def as_meta(self) -> str:
         return ", ".join(self.describe(n) for n in LIMIT_NAMES if math.isfinite(self.value(n)))
+
+
+def peaks(i, v, a, j, w) -> dict[str, float]:
+    """The largest ``|value|`` of each limit family over samples of current, voltage, acceleration, jerk, rate."""
+    return {"voltage": float(np.max(np.abs(v))), "current": float(np.max(np.abs(i))),
+            "acceleration": float(np.max(np.abs(a))), "jerk": float(np.max(np.abs(j))),
+            "rate": float(np.max(np.abs(w)))}
+
+
+def violations(pk: dict[str, float], limits: Limits, rtol: float) -> list[str]:
+    """The limit families whose peak in ``pk`` is above its limit by more than the fraction ``rtol``."""
+    return [n for n in LIMIT_NAMES if pk[n] > limits.value(n) * (1 + rtol)]
 
 
 #: Results of current_limited_acceleration (a grid of ~2e4 model evaluations) by request.
