@@ -46,7 +46,9 @@ def test_ctrl_c_inside_ipopt_is_an_interrupt_not_a_solver_failure(tmp_path, monk
 
     monkeypatch.setattr(ShootingProblem, "solve", solve_then_ctrl_c)
     out = tmp_path / "p.csv"
-    rc = main(["profile", "--kind", "min-time", "--to", "20", "--out", str(out), "--no-progress"])
+    # --method ocp: by default this request gets the bang-bang closed form, no IPOPT
+    rc = main(["profile", "--kind", "min-time", "--to", "20", "--method", "ocp", "--out", str(out),
+               "--no-progress"])
     sent[0].join()
     err = capsys.readouterr().err
     assert rc == 130, err

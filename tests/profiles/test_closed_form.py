@@ -20,7 +20,8 @@ import pytest
 
 from ratetable.errors import ConfigError
 from ratetable.profiles import Limits, dwell, min_jerk, min_time, sine
-from ratetable.profiles.closed_form import CORNER_GAP, plateau_pieces, quintic_pieces, scurve_pieces
+from ratetable.profiles.closed_form import BANG_BANG, CORNER_GAP, plateau_pieces, quintic_pieces, scurve_pieces
+from ratetable.profiles.inverse import steady_state
 from ratetable.profiles.kinematics import quintic_to, scurve, smoothstep
 from ratetable.units import DEG
 
@@ -210,3 +211,67 @@ def test_bad_method_is_refused(plant):
         min_time(plant, 0.0, 1.0, method="fast")
     with pytest.raises(ConfigError, match="'quick'"):
         min_jerk(plant, 0.0, 1.0, 0.5, method="quick")
+
+
+# --- the bang-bang voltage: minimum time where the current and voltage limits bind -------------------------
+@pytest.fixture(scope="module")
+def default_limits(plant):
+    return Limits.from_plant(plant)  # 0.9 V_max, 0.9 I_max; no acceleration or jerk limit (the CLI's default)
+
+
+@pytest.mark.parametrize("w0, w1, phi0", [(0.0, 5.0, 0.0), (2.0, -2.0, 0.7)])  # from rest; through zero rate
+def test_bang_bang_min_time_is_below_the_ocp_within_one_interval(plant, P, default_limits, w0, w1, phi0):
+    """With the default limits the current binds: the S-curve cannot reach the bound, and the minimum
+    principle's bang-bang voltage (``+-v_max``, the current held at ``+-i_max`` between) is returned.
+
+    References: the hand equations (every node is at the voltage limit or holds the current at its limit,
+    and the switch from ``+v_max`` to ``-v_max`` happens once), the hand lower bound, and the OCP of the
+    same request, whose voltage is linear between its nodes so it cannot switch within less than an
+    interval ``h``: it must be slower, by less than ``h/2`` (measured 0.004-0.13 ``h`` on eight requests).
+    """
+    lim = default_limits
+    res = min_time(plant, w0, w1, lim, phi0=phi0, warm=False)
+    prof = res.profile
+    assert prof.meta["method"] == BANG_BANG and not res.ocp
+    T = prof.duration
+    assert T >= res.bounds[0] and res.bounds[1] is None
+    s = np.sign(w1 - w0)
+    # the hand current of the motion (it does not depend on the jerk)
+    i_n = hand_inverse(P, prof.phi_ref, prof.w_ref, prof.a_ref, 0.0)[0]
+    # the ends: the rate reached with zero acceleration
+    assert prof.w_ref[-1] == pytest.approx(w1, abs=1e-12 * abs(w1 - w0)) and abs(prof.a_ref[-1]) < 1e-9
+    # every node: the voltage at a limit, or the current held at its limit (hand inverse of the motion)
+    at_v = np.isclose(np.abs(prof.v_ff), lim.v_max, rtol=1e-9)
+    at_i = np.isclose(s * i_n, lim.i_max, rtol=1e-8)
+    assert np.all(at_v | at_i), np.flatnonzero(~(at_v | at_i))
+    assert np.all(np.abs(prof.v_ff) <= lim.v_max * (1 + 1e-12)) and np.all(np.abs(i_n) <= lim.i_max * (1 + 1e-8))
+    # the sign of the voltage changes once: towards w1 first, then the stop
+    sv = np.sign(prof.v_ff[at_v])
+    assert sv[0] == s and sv[-1] == -s and np.count_nonzero(np.diff(sv)) == 1
+    # the OCP of the same request
+    ocp = min_time(plant, w0, w1, lim, phi0=phi0, warm=False, method="ocp")
+    T_o, N = ocp.profile.duration, int(ocp.profile.meta["N"])
+    assert T <= T_o * (1 + 1e-6) and T_o - T <= 0.5 * T_o / N, ((T_o - T) / (T_o / N))
+
+
+def test_bang_bang_profile_is_what_the_fmu_flies(plant, default_limits, replay):
+    """The FMU (built from the Modelica source) driven by the profile's v_ff follows its rate and current:
+    the profile's motion is the model's response to its voltage, not a kinematic curve."""
+    w0, w1 = -1.0, 3.0
+    res = min_time(plant, w0, w1, default_limits, warm=False)
+    prof = res.profile
+    assert prof.meta["method"] == BANG_BANG
+    x0 = [0.0, w0, float(steady_state(plant, w0, 0.0).i[0])]
+    rp = replay(prof, x0, t_eval=prof.t)
+    dw = abs(w1 - w0)
+    assert np.max(np.abs(rp.x[1] - prof.w_ref)) < 1e-6 * dw, np.max(np.abs(rp.x[1] - prof.w_ref)) / dw
+    assert np.max(np.abs(rp.x[2])) <= default_limits.i_max * (1 + 1e-4)
+    assert abs(rp.a[-1]) < 1e-4 * res.peaks["acceleration"], rp.a[-1]
+
+
+def test_bang_bang_under_a_jerk_limit_goes_to_the_s_curve_or_the_ocp(plant):
+    """The bang-bang's voltage steps are a jerk of ~1.2e5 rad/s^3: under a jerk limit it is never used."""
+    lim = Limits.from_plant(plant, j_max=20000 * DEG)
+    res = min_time(plant, 0.0, 1.0, lim, warm=False)
+    assert res.profile.meta["method"] != BANG_BANG
+    assert res.peaks["jerk"] <= lim.j_max * (1 + 1e-6)

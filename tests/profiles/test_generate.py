@@ -106,9 +106,10 @@ def mt_current(plant):
     """0 -> 5 rad/s with the default limits (0.9 V_max, 0.9 I_max; no acceleration or jerk limit).
 
     Solved cold: the warm-start store is per process, so a warm solve here would depend on which
-    tests ran before (and the warm-start test below compares against this cold solution).
+    tests ran before (and the warm-start test below compares against this cold solution).  The OCP
+    itself: by default this request gets the bang-bang closed form (tests/profiles/test_closed_form.py).
     """
-    return min_time(plant, 0.0, 5.0, warm=False)
+    return min_time(plant, 0.0, 5.0, warm=False, method="ocp")
 
 
 def test_min_time_current_limited_between_hand_bounds(plant, P, mt_current):
@@ -155,7 +156,7 @@ def test_min_time_acceleration_and_jerk_limited_equals_scurve(plant, P, replay):
 
 
 def test_min_time_warm_start_reproduces_cold_solution(plant, mt_current):
-    warm = min_time(plant, 0.0, 5.0)
+    warm = min_time(plant, 0.0, 5.0, method="ocp")
     assert warm.ocp[0].warm and warm.ocp[-1].success
     assert warm.profile.duration == pytest.approx(mt_current.profile.duration, rel=1e-6)
     assert warm.iterations <= mt_current.iterations

@@ -149,8 +149,12 @@ def summary(res, wall: float) -> str:
         lines.append(f"  peak {n:<12} {res.peaks[n] / scale:12.6g} {unit:<7} limit {lim_s}{use}")
     if res.bounds is not None:
         lo, hi = res.bounds
-        t_opt, t_lo, t_hi = same_decimals(prof.duration, lo, hi)
-        line = f"  minimum time {t_opt} s; hand lower bound {t_lo} s, feasible S-curve {t_hi} s"
+        if hi is None:  # the bang-bang closed form: no S-curve computed
+            t_opt, t_lo = same_decimals(prof.duration, lo)
+            line = f"  minimum time {t_opt} s; hand lower bound {t_lo} s"
+        else:
+            t_opt, t_lo, t_hi = same_decimals(prof.duration, lo, hi)
+            line = f"  minimum time {t_opt} s; hand lower bound {t_lo} s, feasible S-curve {t_hi} s"
         if prof.duration < lo:
             # the OCP enforces the limits at its nodes only (and to IPOPT's tolerance)
             line += (f" (the optimum is {100 * (lo - prof.duration) / lo:.2g} % below the bound: "

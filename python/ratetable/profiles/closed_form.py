@@ -42,22 +42,24 @@ is near the current or voltage limit (:data:`NEAR_LIMIT`).
 
 from __future__ import annotations
 
+import functools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
+import casadi as ca
 import numpy as np
 
 from ratetable.profiles.flip import LOW_SPEED_SCALES
-from ratetable.profiles.inverse import inverse_dynamics
+from ratetable.profiles.inverse import inverse_dynamics, mapped
 from ratetable.profiles.kinematics import _phases
-from ratetable.profiles.limits import LIMIT_NAMES, Limits, violations
+from ratetable.profiles.limits import LIMIT_NAMES, Limits, current_limited_acceleration, violations
 from ratetable.profiles.limits import peaks as limit_peaks
 from ratetable.profiles.profile import Profile, integrate_rate
 from ratetable.profiles.refine import flip_density, graded_times, jerk_tolerance
-from ratetable.profiles.symbolic import SymbolicPlant
+from ratetable.profiles.symbolic import SymbolicPlant, _state_jacobian
 
 __all__ = ["ClosedForm", "NODES_PER_TAU", "CORNER_GAP", "scurve_pieces", "quintic_pieces", "plateau_pieces",
-           "motion_nodes", "closed_form_profile"]
+           "bang_bang_pieces", "Flown", "motion_nodes", "closed_form_profile"]
 
 #: Base node density: nodes per electrical time constant L/R.
 NODES_PER_TAU = 2.0
@@ -229,15 +231,19 @@ def closed_form_profile(plant: SymbolicPlant, limits: Limits, pieces: list[Piece
     family over the nodes and the midpoints next to a node near the current or voltage limit.
     """
     grids = motion_nodes(plant, limits, pieces)
+    # at each interior corner two nodes a gap apart: the first with this piece's jerk, the second with the
+    # next one's.  Kinematic pieces: the second is the corner itself.  Flown pieces (the bang-bang voltage,
+    # steps of 2 v_max): the pair is centred on the corner, so the linear v_ff between them keeps the step's
+    # voltage integral (the current it drives; off by v_max gap / L = 0.02 A otherwise)
+    gaps = [min(CORNER_GAP, 0.25 * (a[-1] - a[-2]), 0.25 * (b[1] - b[0])) for a, b in zip(grids[:-1], grids[1:])]
+    centred = any(isinstance(pc, Flown) for pc in pieces)
     ts, ph, ws, as_, js = [], [], [], [], []
     for k, (pc, tn) in enumerate(zip(pieces, grids)):
-        last = k == len(pieces) - 1
-        t_here = tn if last else tn[:-1]
-        if not last:
-            # the corner: a node just before it with this piece's jerk (the next piece's first node is the
-            # corner itself, with its jerk)
-            gap = min(CORNER_GAP, 0.25 * (tn[-1] - tn[-2]))
-            t_here = np.r_[t_here, tn[-1] - gap]
+        t_here = tn.copy()
+        if k > 0 and centred:
+            t_here[0] += 0.5 * gaps[k - 1]
+        if k < len(pieces) - 1:
+            t_here[-1] -= (0.5 if centred else 1.0) * gaps[k]
         vals = pc.at(t_here)
         for lst, v in zip((ts, ph, ws, as_, js), (t_here, *vals)):
             lst.append(v)
@@ -266,3 +272,270 @@ def closed_form_profile(plant: SymbolicPlant, limits: Limits, pieces: list[Piece
     prof = Profile(t, integrate_rate(t, w, a, phi[0]), w, a, inv.v)
     return cf, prof, peaks
 
+
+
+# --- minimum time where the current or the voltage binds: the bang-bang voltage --------------------------
+
+#: Integration steps of the bang-bang motion (classical RK4), in electrical time constants ``tau_e = L/R``
+#: and over the model's stiffness ``lambda`` at the current limit.  Where the voltage steps (the start,
+#: the stop) the current's fast transient needs ``h = min(tau_e/128, 0.05/lambda)`` (RK4's error at
+#: ``h lambda = 0.05`` ~1e-9 of a step's change); after the current arc the voltage joins continuously and
+#: ``min(tau_e/32, 0.3/lambda)`` follows the slow motion; on the current arc (angle and rate only, not stiff)
+#: ``tau_e/8`` and 32 steps per period of the highest cogging harmonic; within :data:`HELD_FLIP_ZONE` of the
+#: largest low-speed friction scale of zero rate, steps that change the rate by a quarter of the smallest.
+FINE = (1.0 / 128, 0.05)
+SMOOTH = (1.0 / 32, 0.3)
+HELD_PER_TAU, HELD_PER_COG = 1.0 / 8, 32
+HELD_FLIP_ZONE = 10.0
+#: Steps per compiled call (``mapaccum``, expanded to one SX function and compiled) of the integrations.
+CHUNK = 64
+#: Most arcs of the accelerating part (voltage at its limit, current held, voltage at its limit, ...).
+MAX_ARCS = 6
+#: The profile metadata's ``method`` of an S-curve minimum-time profile.
+SCURVE = "closed form: the S-curve reaches the lower bound"
+#: The profile metadata's ``method`` of a bang-bang minimum-time profile.
+BANG_BANG = "closed form: the bang-bang voltage, the current held at its limit (minimum principle)"
+#: Tolerance [s] of the switching time and of the events inside a step.
+EVENT_XTOL = 1e-14
+
+
+def _rk4(f, x, h):
+    k1 = f(x)
+    k2 = f(x + 0.5 * h * k1)
+    k3 = f(x + 0.5 * h * k2)
+    k4 = f(x + h * k3)
+    return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+@functools.lru_cache(maxsize=8)
+def _steps(f_v: ca.Function, accel: ca.Function, jerk: ca.Function, n_p: int):
+    """One RK4 step at a constant voltage and one with the current held, as SX functions.
+
+    ``volt(x, h, v, p) -> (x_next, a_next, j_next)``; ``held(z, h, i, v, p) -> (z_next, a_next, j_next,
+    s_next)`` for ``z = (phi, w)`` at the current ``i``, with ``s`` the ``di/dt`` the voltage ``v`` would
+    give there (where it changes sign, ``v`` no longer holds the current).
+    """
+    x, z = ca.SX.sym("x", 3), ca.SX.sym("z", 2)
+    h, v, i = ca.SX.sym("h"), ca.SX.sym("v"), ca.SX.sym("i")
+    p = ca.SX.sym("p", n_p)
+    xn = _rk4(lambda y: f_v(y, v, p), x, h)
+    volt = ca.Function("bb_volt", [x, h, v, p], [xn, accel(xn, p), jerk(xn, v, p)])
+    zi = lambda y: ca.vertcat(y, i)  # noqa: E731
+    zn = _rk4(lambda y: ca.vertcat(y[1], accel(zi(y), p)), z, h)
+    a_z = accel(zi(z), p)
+    j_z = ca.Function("j_held", [z, i, p], [ca.mtimes(ca.jacobian(a_z, z), ca.vertcat(z[1], a_z))])
+    a_n, j_n = accel(zi(zn), p), j_z(zn, i, p)
+    held = ca.Function("bb_held", [z, h, i, v, p], [zn, a_n, j_n, f_v(zi(zn), v, p)[2]])
+    return volt, held
+
+
+def _compiled(fn: ca.Function):
+    from ratetable.profiles.ocp_cache import fast
+
+    return fast(fn)
+
+
+@functools.lru_cache(maxsize=32)
+def _chunk_sx(fn: ca.Function) -> ca.Function:
+    return fn.mapaccum(fn.name() + "_chunk", CHUNK).expand()
+
+
+def _chunk(fn: ca.Function) -> ca.Function:
+    """``CHUNK`` steps of ``fn`` in one call, compiled when it can be (:func:`ocp_cache.fast`)."""
+    return _compiled(_chunk_sx(fn))
+
+
+@dataclass(frozen=True)
+class Flown:
+    """A piece of a motion flown by a voltage law on ``[t0, t1]``: the model's RK4 states on a grid.
+
+    ``tg`` grid times, ``xg`` the states there (``phi, w, i``), ``h`` the step; ``v`` the constant
+    voltage [V], or None where the current is held at ``i_held`` [A] (the voltage is what holds it).
+    ``at(t)`` gives ``phi, w, a, j`` like :class:`Piece`, by one step from the grid point before ``t``.
+    """
+
+    t0: float
+    t1: float
+    tg: np.ndarray = field(repr=False)
+    xg: np.ndarray = field(repr=False)
+    plant: SymbolicPlant = field(repr=False)
+    v: float | None
+    i_held: float | None = None
+    v_limit: float = 0.0
+
+    def _eval(self, t):
+        t = np.atleast_1d(np.asarray(t, float))
+        k = np.clip(np.searchsorted(self.tg, t, side="right") - 1, 0, self.tg.size - 1)
+        dt = (t - self.tg[k])[None, :]
+        volt, held = _steps(self.plant.f_v, self.plant.accel, self.plant.jerk, self.plant.p.size)
+        n = t.size
+        if self.v is None:
+            zn, a, j, _s = mapped(held, n)(self.xg[:2, k], dt, self.i_held, self.v_limit, self.plant.p)
+            x = np.vstack([np.asarray(zn), np.full(n, self.i_held)])
+        else:
+            xn, a, j = mapped(volt, n)(self.xg[:, k], dt, self.v, self.plant.p)
+            x = np.asarray(xn)
+        return x, np.asarray(a).ravel(), np.asarray(j).ravel()
+
+    def state(self, t) -> np.ndarray:
+        return self._eval(t)[0]
+
+    def at(self, t):
+        x, a, j = self._eval(t)
+        return x[0], x[1], a, j
+
+
+def _fly(plant: SymbolicPlant, x, t, step, v, held_i, v_lim, watch, t_stop):
+    """Integrate from ``(t, x)`` until ``watch(x, a, j, s)`` (vectorised over a chunk) turns positive.
+
+    ``step(x)`` is the step [s] of the chunk that starts at ``x``.  Returns ``(tg, xg, k)``: the grid
+    (the start included) up to the first point where ``watch`` is positive (``k``, its index in the
+    grid), or ``k = None`` when ``t_stop`` came first.
+    """
+    volt, held = _steps(plant.f_v, plant.accel, plant.jerk, plant.p.size)
+    tgs, xgs = [np.array([t])], [np.asarray(x, float)[:, None]]
+    x = np.asarray(x, float)
+    n = 1
+    while t < t_stop:
+        h = step(x)
+        if held_i is None:
+            xs, a, j = _chunk(volt)(x, h, v, plant.p)
+            xs, s_ = np.asarray(xs), None
+        else:
+            zs, a, j, s_ = _chunk(held)(x[:2], h, held_i, v_lim, plant.p)
+            xs = np.vstack([np.asarray(zs), np.full(CHUNK, held_i)])
+            s_ = np.asarray(s_).ravel()
+        a, j = np.asarray(a).ravel(), np.asarray(j).ravel()
+        tgs.append(t + h * (1 + np.arange(CHUNK)))
+        xgs.append(xs)
+        hit = np.flatnonzero(watch(xs, a, j, s_))
+        if hit.size:
+            return np.concatenate(tgs), np.hstack(xgs), n + int(hit[0])
+        n += CHUNK
+        t, x = float(tgs[-1][-1]), xs[:, -1]
+    return np.concatenate(tgs), np.hstack(xgs), None
+
+
+def _root_in_step(g, h) -> float:
+    """The root of ``g(dt)`` on ``[0, h]`` (``g(0) <= 0 < g(h)``)."""
+    from scipy.optimize import brentq
+
+    return float(brentq(g, 0.0, h, xtol=EVENT_XTOL, rtol=4 * np.finfo(float).eps))
+
+
+def bang_bang_pieces(plant: SymbolicPlant, limits: Limits, x0, w1: float) -> list[Flown] | None:
+    """The minimum-time change from the steady state ``x0 = (phi0, w0, i0)`` to ``w1`` with ``a = 0``, under
+    the voltage and current limits alone, as pieces flown by the model; None when it cannot be built.
+
+    The voltage enters the model through the amplifier's increasing ``v_sat(v)`` in ``di/dt`` only, so by the
+    minimum principle it sits at a limit (``v = +-v_max``) except on arcs where the current is held at
+    ``+-i_max``.  Towards ``w1`` (sign ``s``): ``v = s v_max`` until the current reaches ``s i_max``; the
+    current held there (the largest torque at every instant) until the voltage that holds it reaches
+    ``s v_max``; ``v = s v_max`` again (the back-EMF lowers the current); and from the switching time
+    ``t_s`` on, ``v = -s v_max`` (the current falls as fast as the amplifier can drive it) until the
+    acceleration is zero.  ``t_s`` is where that stop lands on ``w1`` (a root in one variable; the stop
+    lands later the later the switch).  The cogging torque (mN.m against the current limit's N.m) is left
+    to the check of the result against the OCP (tests/profiles/test_closed_form.py).
+    """
+    from scipy.optimize import brentq
+
+    x0 = np.asarray(x0, float)
+    w0 = float(x0[1])
+    s = 1.0 if w1 > w0 else -1.0
+    V, I = s * limits.v_max, s * limits.i_max
+    p = plant.p
+    volt, held = _steps(plant.f_v, plant.accel, plant.jerk, p.size)
+    tau_e = plant.param("L") / plant.param("R")
+    stiff = float(np.max(plant.stiffness(np.array([[x0[0]], [w0], [I]]), V)))
+    h_fine = min(FINE[0] * tau_e, FINE[1] / stiff)
+    h_smooth = min(SMOOTH[0] * tau_e, SMOOTH[1] / stiff)
+    n_cog = plant.param("N_cog") if "N_cog" in plant.p_names else 0.0
+    scales = [plant.param(n) for n in LOW_SPEED_SCALES if n in plant.p_names]
+    zone = HELD_FLIP_ZONE * max(scales) if scales else 0.0
+    a_best, a_up, _w = current_limited_acceleration(plant, limits, w0, w1)  # a_up: the slowest rate's best
+    if not a_up > 0:
+        return None
+    t_stop = 4.0 * abs(w1 - w0) / a_up + 100 * tau_e  # far beyond any reach of w1
+
+    def held_step(x):
+        h = HELD_PER_TAU * tau_e
+        if n_cog > 0:
+            h = min(h, 2 * np.pi / (3 * n_cog * max(abs(w0), abs(w1))) / HELD_PER_COG)
+        # near zero rate (where this chunk's rates, at most a_best h CHUNK on, reach the flip's zone) a step
+        # that changes the rate by a quarter of the smallest low-speed scale
+        w_a, w_b = x[1], x[1] + s * a_best * h * CHUNK
+        if scales and min(w_a, w_b) <= zone and max(w_a, w_b) >= -zone:
+            h = min(h, 0.25 * min(scales) / a_best)
+        return h
+
+    def one_volt(x, dt, v):
+        xn, a, j = volt(x, dt, v, p)
+        return np.asarray(xn).ravel(), float(a), float(j)
+
+    def one_held(z, dt):
+        zn, a, j, sv = held(z[:2], dt, I, V, p)
+        return np.r_[np.asarray(zn).ravel(), I], float(a), float(j), float(sv)
+
+    pieces: list[Flown] = []
+    t, x, on_arc = 0.0, x0.copy(), False
+    for _ in range(MAX_ARCS):
+        reached = lambda xs: s * (xs[1] - w1) > 0  # noqa: E731
+        if on_arc:
+            watch = lambda xs, a, j, sv: reached(xs) | (s * sv < 0)  # noqa: E731
+            tg, xg, k = _fly(plant, x, t, held_step, None, I, V, watch, t_stop)
+        else:
+            watch = lambda xs, a, j, sv: reached(xs) | (s * xs[2] > limits.i_max)  # noqa: E731
+            # the first arc starts with a step of the voltage, a later one joins the current arc smoothly
+            h_v = h_fine if not pieces else h_smooth
+            tg, xg, k = _fly(plant, x, t, lambda _x: h_v, V, None, 0.0, watch, t_stop)
+        if k is None:
+            return None
+        xk = xg[:, k - 1]
+        if reached(xg[:, k:k + 1])[0]:
+            pieces.append(Flown(t, float(tg[k]), tg[:k + 1], xg[:, :k + 1], plant, None if on_arc else V,
+                                I if on_arc else None, V))
+            break
+        # the event inside step k-1 -> k
+        if on_arc:
+            dt = _root_in_step(lambda d: -s * one_held(xk, d)[3], tg[k] - tg[k - 1])
+            x_new = one_held(xk, dt)[0]
+        else:
+            dt = _root_in_step(lambda d: s * one_volt(xk, d, V)[0][2] - limits.i_max, tg[k] - tg[k - 1])
+            x_new = one_volt(xk, dt, V)[0]
+            x_new[2] = I
+        t_new = float(tg[k - 1] + dt)
+        pieces.append(Flown(t, t_new, tg[:k], xg[:, :k], plant, None if on_arc else V, I if on_arc else None, V))
+        t, x, on_arc = t_new, x_new, not on_arc
+    else:
+        return None
+
+    def start(ts):
+        pc = next((q for q in pieces if q.t0 <= ts <= q.t1), pieces[-1])
+        return pc.state(np.array([ts]))[:, 0]
+
+    def stop(ts):
+        """The ``v = -V`` stop from the switch at ``ts``: its grid and its end (``a = 0``)."""
+        xs = start(ts)
+        tg, xg, k = _fly(plant, xs, ts, lambda _x: h_fine, -V, None, 0.0, lambda xq, a, j, sv: s * a <= 0,
+                         ts + t_stop)
+        if k is None:
+            raise ValueError("the stop did not end")
+        dt = _root_in_step(lambda d: -s * one_volt(xg[:, k - 1], d, -V)[1], h_fine)
+        x_end = one_volt(xg[:, k - 1], dt, -V)[0]
+        return tg[:k], xg[:, :k], float(tg[k - 1] + dt), x_end
+
+    t_reach = pieces[-1].t1
+    lo = min(1e-3 * t_reach, tau_e)
+    g = lambda q: s * (stop(q)[3][1] - w1)  # noqa: E731
+    try:
+        if not g(lo) < 0:
+            return None
+        ts = float(brentq(g, lo, t_reach, xtol=EVENT_XTOL, rtol=4 * np.finfo(float).eps))
+        tg, xg, T, _x_end = stop(ts)
+    except ValueError:
+        return None
+    kept = [q for q in pieces if q.t0 < ts]
+    q = kept[-1]
+    n = int(np.searchsorted(q.tg, ts, side="right"))
+    kept[-1] = Flown(q.t0, ts, q.tg[:n], q.xg[:, :n], plant, q.v, q.i_held, q.v_limit)
+    return kept + [Flown(ts, T, tg, xg, plant, -V, None, V)]

@@ -117,8 +117,9 @@ class ProfileResult:
         points, and ``'current'`` etc. in SI.
     solve_time : float
         Total IPOPT wall time [s]; iterations: total IPOPT iterations.
-    bounds : (float, float) or None
-        Minimum time only: hand lower bound and feasible S-curve time [s].
+    bounds : (float, float | None) or None
+        Minimum time only: hand lower bound and feasible S-curve time [s] (None for the bang-bang
+        closed form, which needs no S-curve).
     ocp : list of OcpResult
     """
 
@@ -377,21 +378,20 @@ def min_time(plant: SymbolicPlant, w0: float, w1: float, limits: Limits | None =
     check_rate_holdable(plant, limits, w0, "start rate")
     check_rate_holdable(plant, limits, w1, "target rate")
     T_lb, binding = time_lower_bound(plant, limits, w0, w1)
-    bb, _inv_bb = feasible_scurve(plant, limits, w0, w1, phi0)
-    T_bb = bb.duration
-    if method == "auto" and N is None and T_bb <= T_lb * (1 + 1e-12):
-        # the S-curve reaches the lower bound: nothing is faster (closed_form); its limits are the bound's
-        A = min(limits.a_max, current_limited_acceleration(plant, limits, w0, w1)[0])
-        got = cf.closed_form_profile(plant, limits, cf.scurve_pieces(w0, w1, A, limits.j_max, phi0),
-                                     "closed form: the S-curve reaches the lower bound")
+    if method == "auto" and N is None:
+        got = _closed_min_time(plant, limits, w0, w1, phi0, T_lb)
         if got is not None:
             shape, prof, peaks = got
+            upper = {"T_scurve": f"{shape.T!r} s"} if shape.status == cf.SCURVE else {}
             prof = _consistent(prof, meta={"kind": "min-time", "w0": f"{w0!r} rad/s", "w1": f"{w1!r} rad/s",
                                            "limits": limits.as_meta(), "T": f"{shape.T!r} s",
-                                           "T_lower_bound": f"{T_lb!r} s ({', '.join(binding)})",
-                                           "T_scurve": f"{T_bb!r} s", "N": str(shape.t.size - 1), "n_sub": "0",
+                                           "T_lower_bound": f"{T_lb!r} s ({', '.join(binding)})", **upper,
+                                           "N": str(shape.t.size - 1), "n_sub": "0",
                                            "method": shape.status, "friction_flip": _CLOSED_FLIP})
-            return ProfileResult(prof, "min-time", limits, peaks, 0.0, 0, (T_lb, T_bb), [])
+            return ProfileResult(prof, "min-time", limits, peaks, 0.0, 0,
+                                 (T_lb, shape.T if upper else None), [])
+    bb, _inv_bb = feasible_scurve(plant, limits, w0, w1, phi0)
+    T_bb = bb.duration
     op, sm = _ocp_model(plant, limits, bb.w)
     N, n_sub = _grid(op, T_bb, N, _stiffness(op, _guess(op, bb, limits), limits, "current" in binding))
     prob = get_problem(op, "min_time", N, n_sub, limits)
@@ -425,6 +425,43 @@ def min_time(plant: SymbolicPlant, w0: float, w1: float, limits: Limits | None =
                                    "method": "OCP", "friction_flip": _flip_meta(sm), "ipopt": res.status})
     return ProfileResult(prof, "min-time", limits, peaks, sum(r.solve_time for r in results),
                          sum(r.iterations for r in results), (T_lb, T_bb), results)
+
+
+def _closed_min_time(plant: SymbolicPlant, limits: Limits, w0: float, w1: float, phi0: float, T_lb: float):
+    """The closed-form minimum-time profile ``(ClosedForm, Profile, peaks)`` when one meets every limit, else None.
+
+    * With a jerk limit, the S-curve at the lower bound's acceleration (``min(a_max, a_best)``) takes exactly
+      the lower bound's time: when its motion meets every limit, nothing is faster.
+    * Else the bang-bang voltage (:func:`_bang_bang`), the optimum under the voltage and current limits,
+      when it meets the others.
+    """
+    A = min(limits.a_max, current_limited_acceleration(plant, limits, w0, w1)[0])
+    if math.isfinite(limits.j_max) and scurve_time(w1 - w0, A, limits.j_max) <= T_lb * (1 + 1e-12):
+        try:  # the first test of feasible_scurve: 401 samples
+            check_motion(plant, limits, scurve(w0, w1, A, limits.j_max, n=401, phi0=phi0), "S-curve")
+        except InfeasibleProfileError:
+            pass
+        else:
+            got = cf.closed_form_profile(plant, limits, cf.scurve_pieces(w0, w1, A, limits.j_max, phi0), cf.SCURVE)
+            if got is not None:
+                return got
+    return _bang_bang(plant, limits, w0, w1, phi0)
+
+
+def _bang_bang(plant: SymbolicPlant, limits: Limits, w0: float, w1: float, phi0: float):
+    """The bang-bang voltage's minimum-time profile (:func:`closed_form.bang_bang_pieces`) when it meets every
+    limit, else None.  Skipped at once when its first jerk (the voltage's step at the start) is above a jerk
+    limit, or the current limit's acceleration above an acceleration limit."""
+    x0, _v0 = _start_state(plant, phi0, w0)
+    s = 1.0 if w1 > w0 else -1.0
+    if math.isfinite(limits.j_max) and abs(float(plant.jerk(x0, s * limits.v_max, plant.p))) > limits.j_max:
+        return None
+    if limits.a_max < current_limited_acceleration(plant, limits, w0, w1)[1]:
+        return None
+    pieces = cf.bang_bang_pieces(plant, limits, x0, w1)
+    if pieces is None:
+        return None
+    return cf.closed_form_profile(plant, limits, pieces, cf.BANG_BANG)
 
 
 def _snap_cost(res: OcpResult) -> float:
