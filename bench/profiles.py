@@ -19,7 +19,9 @@ Printed per kind and method:
 * the baseline in the same process: the same requests solved cold (no warm
   start, problem already built), and the ratio warm / cold.
 
-Usage: ``python bench/profiles.py [--n 200] [--seed 0]``.  Machine load
+Usage: ``python bench/profiles.py [--n 200] [--seed 0] [--method auto|ocp|both] [--limits bench|default]``
+(``--limits default``: the CLI's limits, no acceleration or jerk limit, so every minimum-time request is
+current-limited: the bang-bang closed form, or with ``--method ocp`` the OCP).  Machine load
 matters: on a shared machine the figures are pessimistic.
 """
 
@@ -128,13 +130,16 @@ def main(argv=None) -> int:
     ap.add_argument("--cold", type=int, default=10, help="requests re-solved cold as the baseline")
     ap.add_argument("--method", choices=("both",) + METHODS, default="both",
                     help="auto (closed form where it is the optimum), ocp (always the OCP) or both (default)")
+    ap.add_argument("--limits", choices=("bench", "default"), default="bench",
+                    help="bench: 0.9 V_max, 0.9 I_max, 1200 deg/s^2, 20000 deg/s^3 (default); default: the CLI's "
+                         "(0.9 V_max, 0.9 I_max only: every min-time request current-limited)")
     ap.add_argument("--compile", choices=MODES, default="wait",
                     help="RATETABLE_OCP_COMPILE for this run (default wait: the first solve of a size compiles)")
     args = ap.parse_args(argv)
     os.environ[ENV_MODE] = args.compile
     rng = np.random.default_rng(args.seed)
     plant = SymbolicPlant.from_model()
-    limits = Limits.from_plant(plant, a_max=A_MAX, j_max=J_MAX)
+    limits = Limits.from_plant(plant, a_max=A_MAX, j_max=J_MAX) if args.limits == "bench" else Limits.from_plant(plant)
     print(f"limits: {limits.as_meta()}; {os.cpu_count()} CPUs visible, load average "
           f"{', '.join(f'{x:.1f}' for x in os.getloadavg())}; compiled solvers: {cache_dir()} "
           f"({args.compile})")
@@ -144,7 +149,7 @@ def main(argv=None) -> int:
         reqs = requests(kind, args.n, rng)
         for method in methods:
             first, later, cold, closed = run_kind(plant, limits, kind, reqs, min(args.cold, args.n), method)
-            report(kind, first, later, cold, closed, method)
+            report(f"{kind}, {args.limits} limits", first, later, cold, closed, method)
     print(f"\ntotal {time.perf_counter() - t_all:.1f} s; load average now "
           f"{', '.join(f'{x:.1f}' for x in os.getloadavg())}")
     return 0

@@ -1,4 +1,4 @@
-"""Closed-form optima: the S-curve and the quintic, when they meet every limit.
+"""Closed-form optima: the S-curve, the quintic and the bang-bang voltage, when they meet every limit.
 
 Why
 ---
@@ -18,13 +18,21 @@ constraints on the *motion* are the limits.  Two of the kinds then have a known 
   acceleration limit stops the quintic (rest to rest), the optimum under that limit alone is known
   too (:func:`plateau_pieces`: quintic rises to ``a_max``, held, or touched at mid-time), and is
   used when it meets every other limit.
+* **minimum time where the current and voltage limits bind** (no jerk limit below the amplifier's
+  own, ~1e5 rad/s^3 for the default table).  The voltage enters the model through an increasing
+  function in ``di/dt`` only, so by the minimum principle it sits at ``+-v_max`` except on arcs where
+  the current is held at ``+-i_max``: :func:`bang_bang_pieces` flies that law on the model (RK4) and
+  finds its one switch to ``-v_max`` by root finding.  Its motion is not a polynomial but the model's
+  response to the voltage, as pieces (:class:`Flown`) with the same ``at(t)``.
 
 Then no OCP is solved: the motion is evaluated in closed form on nodes that resolve what a
 ``v_ff`` linear between nodes must carry, and ``v_ff`` is the real model's inverse dynamics
 there, as for a dwell or a sinusoid.  The OCP's own solution differs from these by its
-discretisation (its minimum time is 4e-5-1.3e-4 longer, measured), and it takes 0.3-2 s;
-this path takes milliseconds.  When the closed form breaks a limit (a current- or
-voltage-limited change, a quintic above the acceleration limit, ...), the caller solves the OCP.
+discretisation (its minimum time is 4e-5-1.3e-4 longer than the S-curve's, measured, and 0.004-0.13
+of an interval longer than the bang-bang's, whose voltage it can only ramp over an interval), and it
+takes 0.3-2 s; this path takes milliseconds (the bang-bang about 0.1 s).  When the closed form breaks a
+limit (a current-limited change under a jerk limit, a quintic above the current limit, ...), the caller
+solves the OCP.
 
 Nodes (:func:`motion_nodes`)
 ----------------------------
