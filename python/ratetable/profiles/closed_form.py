@@ -404,13 +404,14 @@ def _fly(plant: SymbolicPlant, x, t, step, v, held_i, v_lim, watch, t_stop):
     tgs, xgs = [np.array([t])], [np.asarray(x, float)[:, None]]
     x = np.asarray(x, float)
     n = 1
+    fn = _chunk(volt if held_i is None else held)
     while t < t_stop:
         h = step(x)
         if held_i is None:
-            xs, a, j = _chunk(volt)(x, h, v, plant.p)
+            xs, a, j = fn(x, h, v, plant.p)
             xs, s_ = np.asarray(xs), None
         else:
-            zs, a, j, s_ = _chunk(held)(x[:2], h, held_i, v_lim, plant.p)
+            zs, a, j, s_ = fn(x[:2], h, held_i, v_lim, plant.p)
             xs = np.vstack([np.asarray(zs), np.full(CHUNK, held_i)])
             s_ = np.asarray(s_).ravel()
         a, j = np.asarray(a).ravel(), np.asarray(j).ravel()
@@ -424,11 +425,50 @@ def _fly(plant: SymbolicPlant, x, t, step, v, held_i, v_lim, watch, t_stop):
     return np.concatenate(tgs), np.hstack(xgs), None
 
 
-def _root_in_step(g, h) -> float:
-    """The root of ``g(dt)`` on ``[0, h]`` (``g(0) <= 0 < g(h)``)."""
+def _root_in_step(g, h, dg=None) -> float:
+    """The root of ``g(dt)`` on ``[0, h]`` (``g(0) <= 0 < g(h)``): Newton's method when ``dg(dt) -> (g, g')``
+    is given (kept inside the bracket), else Brent's."""
     from scipy.optimize import brentq
 
+    if dg is not None:
+        lo, hi, dt = 0.0, h, 0.5 * h
+        for _ in range(12):
+            gv, d = dg(dt)
+            if gv > 0:
+                hi = dt
+            else:
+                lo = dt
+            new = dt - gv / d if d > 0 else 0.5 * (lo + hi)
+            if not lo <= new <= hi:
+                new = 0.5 * (lo + hi)
+            if abs(new - dt) <= EVENT_XTOL:
+                return float(new)
+            dt = new
     return float(brentq(g, 0.0, h, xtol=EVENT_XTOL, rtol=4 * np.finfo(float).eps))
+
+
+def _switch(g, t_hi: float, g_hi: float, slope: float) -> float:
+    """The root of the increasing ``g`` on ``(0, t_hi]`` (``g(t_hi) = g_hi > 0``): secant steps from the
+    estimate ``t_hi - g_hi / slope``, kept inside the bracket (bisection when a step leaves it), to
+    :data:`EVENT_XTOL`; ValueError when they do not converge."""
+    lo, hi = 0.0, t_hi
+    q_prev, g_prev = t_hi, g_hi
+    q = min(max(t_hi - g_hi / slope, 0.5 * t_hi), t_hi)
+    for _ in range(40):
+        gq = g(q)
+        if gq == 0:
+            return q
+        if gq > 0:
+            hi = q
+        else:
+            lo = q
+        new = q - gq * (q - q_prev) / (gq - g_prev) if gq != g_prev else 0.5 * (lo + hi)
+        if not lo < new < hi:
+            new = 0.5 * (lo + hi)
+        if abs(new - q) <= EVENT_XTOL:
+            return float(new)
+        q_prev, g_prev, q = q, gq, new
+    raise ValueError("the switching time did not converge")
 
 
 def bang_bang_pieces(plant: SymbolicPlant, limits: Limits, x0, w1: float) -> list[Flown] | None:
@@ -441,12 +481,10 @@ def bang_bang_pieces(plant: SymbolicPlant, limits: Limits, x0, w1: float) -> lis
     current held there (the largest torque at every instant) until the voltage that holds it reaches
     ``s v_max``; ``v = s v_max`` again (the back-EMF lowers the current); and from the switching time
     ``t_s`` on, ``v = -s v_max`` (the current falls as fast as the amplifier can drive it) until the
-    acceleration is zero.  ``t_s`` is where that stop lands on ``w1`` (a root in one variable; the stop
-    lands later the later the switch).  The cogging torque (mN.m against the current limit's N.m) is left
+    acceleration is zero.  ``t_s`` is where that stop lands on ``w1`` (a root in one variable, by secant
+    steps: the stop lands later the later the switch).  The cogging torque (mN.m against the current limit's N.m) is left
     to the check of the result against the OCP (tests/profiles/test_closed_form.py).
     """
-    from scipy.optimize import brentq
-
     x0 = np.asarray(x0, float)
     w0 = float(x0[1])
     s = 1.0 if w1 > w0 else -1.0
@@ -528,19 +566,26 @@ def bang_bang_pieces(plant: SymbolicPlant, limits: Limits, x0, w1: float) -> lis
                          ts + t_stop)
         if k is None:
             raise ValueError("the stop did not end")
-        dt = _root_in_step(lambda d: -s * one_volt(xg[:, k - 1], d, -V)[1], h_fine)
-        x_end = one_volt(xg[:, k - 1], dt, -V)[0]
+        xk = xg[:, k - 1]
+
+        def a_and_j(d):
+            _x, a, j = one_volt(xk, d, -V)
+            return -s * a, -s * j
+
+        dt = _root_in_step(lambda d: a_and_j(d)[0], tg[k] - tg[k - 1], a_and_j)
+        x_end = one_volt(xk, dt, -V)[0]
         return tg[:k], xg[:, :k], float(tg[k - 1] + dt), x_end
 
     t_reach = pieces[-1].t1
-    lo = min(1e-3 * t_reach, tau_e)
     g = lambda q: s * (stop(q)[3][1] - w1)  # noqa: E731
     try:
-        if not g(lo) < 0:
-            return None
-        ts = float(brentq(g, lo, t_reach, xtol=EVENT_XTOL, rtol=4 * np.finfo(float).eps))
-        tg, xg, T, _x_end = stop(ts)
+        g_hi = g(t_reach)
+        slope = abs(float(pieces[-1].at(np.array([t_reach]))[2][0]))
+        ts = _switch(g, t_reach, g_hi, slope)
+        tg, xg, T, x_end = stop(ts)
     except ValueError:
+        return None
+    if not abs(x_end[1] - w1) <= 1e-9 * abs(w1 - w0):
         return None
     kept = [q for q in pieces if q.t0 < ts]
     q = kept[-1]
