@@ -20,7 +20,8 @@ import pytest
 
 from ratetable.errors import ConfigError
 from ratetable.profiles import Limits, dwell, min_jerk, min_time, sine
-from ratetable.profiles.closed_form import BANG_BANG, CORNER_GAP, plateau_pieces, quintic_pieces, scurve_pieces
+from ratetable.profiles.closed_form import (BANG_BANG, CORNER_GAP, JERK_LIMITED, plateau_pieces, quintic_pieces,
+                                           scurve_pieces)
 from ratetable.profiles.inverse import steady_state
 from ratetable.profiles.kinematics import quintic_to, scurve, smoothstep
 from ratetable.units import DEG
@@ -275,3 +276,40 @@ def test_bang_bang_under_a_jerk_limit_goes_to_the_s_curve_or_the_ocp(plant):
     res = min_time(plant, 0.0, 1.0, lim, warm=False)
     assert res.profile.meta["method"] != BANG_BANG
     assert res.peaks["jerk"] <= lim.j_max * (1 + 1e-6)
+
+
+@pytest.mark.parametrize("w0, w1", [(0.0, 200 * DEG), (5.0, 0.0)])  # up from rest; down to rest
+def test_jerk_limited_min_time_where_the_current_binds(plant, P, w0, w1, replay):
+    """A jerk limit (20000 deg/s^3) and no acceleration limit: the jerk limit up to the current limit, the
+    current held (then the voltage limit), the jerk limit down.  Not a theorem: the OCP of the same request
+    is the reference (its limits at nodes and substeps, its voltage linear between nodes): it must not be
+    faster, and within half an interval (measured 0.09-0.10 h here, 0.09-0.44 h on eight requests at two
+    jerk limits).  The hand equations: the current at its limit on the arc; the FMU flies ``v_ff``."""
+    lim = Limits.from_plant(plant, j_max=20000 * DEG)
+    res = min_time(plant, w0, w1, lim, warm=False)
+    prof = res.profile
+    assert prof.meta["method"] == JERK_LIMITED and not res.ocp
+    s = np.sign(w1 - w0)
+    assert res.peaks["jerk"] == pytest.approx(lim.j_max, rel=1e-9)
+    assert res.peaks["current"] == pytest.approx(lim.i_max, rel=1e-9)
+    assert prof.w_ref[-1] == pytest.approx(w1, abs=1e-12 * abs(w1 - w0)) and abs(prof.a_ref[-1]) < 1e-9
+    # the hand current: at the limit on one unbroken stretch of nodes (the arc), never above it
+    i_n = s * hand_inverse(P, prof.phi_ref, prof.w_ref, prof.a_ref, 0.0)[0]
+    held = np.isclose(i_n, lim.i_max, rtol=1e-8)
+    k_held = np.flatnonzero(held)
+    assert np.all(i_n <= lim.i_max * (1 + 1e-8)) and k_held.size > 10 and np.all(np.diff(k_held) == 1)
+    # the rise and the stop: the hand S-curve's kinematics (a = J t from rest; a falls at J to zero)
+    rise = prof.t < prof.t[k_held[0]]
+    np.testing.assert_allclose(prof.a_ref[rise], s * lim.j_max * prof.t[rise], rtol=1e-9, atol=1e-9)
+    ocp = min_time(plant, w0, w1, lim, warm=False, method="ocp")
+    T, T_o, N = prof.duration, ocp.profile.duration, int(ocp.profile.meta["N"])
+    assert T >= res.bounds[0]
+    assert T <= T_o * (1 + 1e-6) and T_o - T <= 0.5 * T_o / N, ((T_o - T) / (T_o / N))
+    x0 = [0.0, w0, float(steady_state(plant, w0, 0.0).i[0])]
+    rp = replay(prof, x0, t_eval=prof.t)
+    # v_ff is linear between nodes, the rise's voltage is not (the back-EMF, the amplifier's fold-back near
+    # the current limit): nodes are added until the line misses it by <= 1e-5 v_max (closed_form.V_TOL), and
+    # the FMU's rate then stays within 1e-5 of the change (measured 2.4e-6 from rest; 1.0e-5 before the
+    # nodes were added)
+    assert np.max(np.abs(rp.x[1] - prof.w_ref)) < 1e-5 * abs(w1 - w0), np.max(np.abs(rp.x[1] - prof.w_ref))
+    assert np.max(np.abs(rp.x[2])) <= lim.i_max * (1 + 1e-4)

@@ -67,7 +67,7 @@ from ratetable.profiles.refine import flip_density, graded_times, jerk_tolerance
 from ratetable.profiles.symbolic import SymbolicPlant, _state_jacobian
 
 __all__ = ["ClosedForm", "NODES_PER_TAU", "CORNER_GAP", "scurve_pieces", "quintic_pieces", "plateau_pieces",
-           "bang_bang_pieces", "Flown", "motion_nodes", "closed_form_profile"]
+           "bang_bang_pieces", "jerk_limited_pieces", "Flown", "motion_nodes", "closed_form_profile"]
 
 #: Base node density: nodes per electrical time constant L/R.
 NODES_PER_TAU = 2.0
@@ -82,6 +82,10 @@ SAMPLES, SAMPLES_FLIP = 2, 16
 FLIP_ZONE = 50.0
 #: Relative tolerance on the limits (as :data:`ratetable.profiles.generate.LIMIT_RTOL`).
 LIMIT_RTOL = 1e-6
+#: Largest miss of the linear ``v_ff`` between nodes against the model's voltage at the midpoint, in
+#: ``v_max`` (0.4 mV for the default table), and the most rounds of halving that resolve it.
+V_TOL = 1e-5
+V_ROUNDS = 8
 #: Nodes per period of the highest cogging harmonic.  Fewer than a dwell's 64: over a transition the
 #: cogging torque (5 mN.m for the default table) is a ripple on the torque the motion needs, and 16 nodes
 #: hold its feed-forward to ``(2 pi/16)^2/8`` = 2 % of its ~6 mV.
@@ -231,6 +235,49 @@ def motion_nodes(plant: SymbolicPlant, limits: Limits, pieces: list[Piece]) -> l
     return out
 
 
+def _voltage_resolved(plant: SymbolicPlant, limits: Limits, pieces: list, grids: list[np.ndarray]) -> list[np.ndarray]:
+    """``grids`` with midpoints added (in rounds, per piece) wherever the linear ``v_ff`` between two nodes
+    misses the model's inverse voltage at the midpoint by more than :data:`V_TOL` ``v_max``.
+
+    Near the current limit the amplifier's fold-back (``R_lim`` times the current's excess over its smooth
+    limit) bends the voltage a motion needs: on the jerk-limited rise to the current limit, 0.5 ms nodes
+    left the FMU's rate 1e-5 of the change off the profile's (measured).
+    """
+    tol = V_TOL * limits.v_max
+    grids = [np.asarray(g, float) for g in grids]
+    v_nodes = []
+    for pc, g in zip(pieces, grids):
+        v_nodes.append(inverse_dynamics(plant, *pc.at(g)).v)
+    active = [np.arange(g.size - 1) for g in grids]
+    for _ in range(V_ROUNDS):
+        mids = [0.5 * (g[k] + g[k + 1]) for g, k in zip(grids, active)]
+        if not sum(m.size for m in mids):
+            break
+        vals = [pc.at(m) for pc, m in zip(pieces, mids)]
+        v_m = inverse_dynamics(plant, *(np.concatenate([v[q] for v in vals]) for q in range(4))).v
+        done = 0
+        changed = False
+        for n, (g, k, m) in enumerate(zip(grids, active, mids)):
+            vm = v_m[done:done + m.size]
+            done += m.size
+            lerp = 0.5 * (v_nodes[n][k] + v_nodes[n][k + 1])
+            bad = ~(np.abs(vm - lerp) <= tol)  # NaN (beyond the amplifier) counts as bad: refined, then refused
+            if not bad.any():
+                active[n] = np.arange(0)
+                continue
+            changed = True
+            t_new = np.concatenate([g, m[bad]])
+            order = np.argsort(t_new, kind="stable")
+            grids[n] = t_new[order]
+            v_nodes[n] = np.concatenate([v_nodes[n], vm[bad]])[order]
+            # the two halves of each refined interval are checked next round
+            pos = np.searchsorted(grids[n], m[bad])
+            active[n] = np.unique(np.concatenate([pos - 1, pos]))
+        if not changed:
+            break
+    return grids
+
+
 def closed_form_profile(plant: SymbolicPlant, limits: Limits, pieces: list[Piece], status: str):
     """The profile of a closed-form motion and its peaks, or None when it breaks a limit.
 
@@ -238,7 +285,7 @@ def closed_form_profile(plant: SymbolicPlant, limits: Limits, pieces: list[Piece
     the profile (``phi_ref`` the integral of its ``w_ref``), the largest ``|value|`` per limit
     family over the nodes and the midpoints next to a node near the current or voltage limit.
     """
-    grids = motion_nodes(plant, limits, pieces)
+    grids = _voltage_resolved(plant, limits, pieces, motion_nodes(plant, limits, pieces))
     # at each interior corner two nodes a gap apart: the first with this piece's jerk, the second with the
     # next one's.  Kinematic pieces: the second is the corner itself.  Flown pieces (the bang-bang voltage,
     # steps of 2 v_max): the pair is centred on the corner, so the linear v_ff between them keeps the step's
@@ -303,6 +350,9 @@ MAX_ARCS = 6
 SCURVE = "closed form: the S-curve reaches the lower bound"
 #: The profile metadata's ``method`` of a bang-bang minimum-time profile.
 BANG_BANG = "closed form: the bang-bang voltage, the current held at its limit (minimum principle)"
+#: The profile metadata's ``method`` of a jerk-limited minimum-time profile where the current binds.
+JERK_LIMITED = ("closed form: the jerk limit up to the current limit, the current held, the jerk limit down "
+                "(checked against the OCP)")
 #: Tolerance [s] of the switching time and of the events inside a step.
 EVENT_XTOL = 1e-14
 
@@ -471,6 +521,107 @@ def _switch(g, t_hi: float, g_hi: float, slope: float) -> float:
     raise ValueError("the switching time did not converge")
 
 
+class _Flight:
+    """The integration settings of one minimum-time request ``x0 -> w1`` and the arcs both constructions share.
+
+    ``s`` the direction, ``V = s v_max``, ``I = s i_max``; the steps (module constants); ``one_volt`` and
+    ``one_held`` single steps (for the events inside a step).
+    """
+
+    def __init__(self, plant: SymbolicPlant, limits: Limits, x0, w1: float):
+        self.plant, self.limits = plant, limits
+        self.x0 = np.asarray(x0, float)
+        self.w0, self.w1 = float(self.x0[1]), float(w1)
+        self.s = s = 1.0 if w1 > self.w0 else -1.0
+        self.V, self.I = s * limits.v_max, s * limits.i_max
+        self.volt, self.held = _steps(plant.f_v, plant.accel, plant.jerk, plant.p.size)
+        self.tau_e = tau_e = plant.param("L") / plant.param("R")
+        stiff = float(np.max(plant.stiffness(np.array([[self.x0[0]], [self.w0], [self.I]]), self.V)))
+        self.h_fine = min(FINE[0] * tau_e, FINE[1] / stiff)
+        self.h_smooth = min(SMOOTH[0] * tau_e, SMOOTH[1] / stiff)
+        self.n_cog = plant.param("N_cog") if "N_cog" in plant.p_names else 0.0
+        self.scales = [plant.param(n) for n in LOW_SPEED_SCALES if n in plant.p_names]
+        self.zone = HELD_FLIP_ZONE * max(self.scales) if self.scales else 0.0
+        self.a_best, self.a_up, _w = current_limited_acceleration(plant, limits, self.w0, w1)
+        # far beyond any reach of w1 (a_up: the slowest rate's best acceleration)
+        self.t_stop = 4.0 * abs(w1 - self.w0) / self.a_up + 100 * tau_e if self.a_up > 0 else 0.0
+
+    def held_step(self, x) -> float:
+        h = HELD_PER_TAU * self.tau_e
+        if self.n_cog > 0:
+            h = min(h, 2 * np.pi / (3 * self.n_cog * max(abs(self.w0), abs(self.w1))) / HELD_PER_COG)
+        # near zero rate (where this chunk's rates, at most a_best h CHUNK on, reach the flip's zone) a step
+        # that changes the rate by a quarter of the smallest low-speed scale
+        w_a, w_b = x[1], x[1] + self.s * self.a_best * h * CHUNK
+        if self.scales and min(w_a, w_b) <= self.zone and max(w_a, w_b) >= -self.zone:
+            h = min(h, 0.25 * min(self.scales) / self.a_best)
+        return h
+
+    def one_volt(self, x, dt, v):
+        xn, a, j = self.volt(x, dt, v, self.plant.p)
+        return np.asarray(xn).ravel(), float(a), float(j)
+
+    def one_held(self, z, dt):
+        zn, a, j, sv = self.held(z[:2], dt, self.I, self.V, self.plant.p)
+        return np.r_[np.asarray(zn).ravel(), self.I], float(a), float(j), float(sv)
+
+    def arcs(self, t: float, x, on_arc: bool, first_fine: bool) -> list[Flown] | None:
+        """From ``(t, x)``: ``v = V`` until the current reaches ``I``, the current held until ``V`` no longer
+        holds it, ``v = V`` again, ...  until the rate passes ``w1``; None when it does not within ``t_stop``."""
+        plant, s, V, I, w1 = self.plant, self.s, self.V, self.I, self.w1
+        pieces: list[Flown] = []
+        x = np.asarray(x, float).copy()
+        reached = lambda xs: s * (xs[1] - w1) > 0  # noqa: E731
+        for _ in range(MAX_ARCS):
+            if on_arc:
+                watch = lambda xs, a, j, sv: reached(xs) | (s * sv < 0)  # noqa: E731
+                tg, xg, k = _fly(plant, x, t, self.held_step, None, I, V, watch, self.t_stop)
+            else:
+                # an arc that starts with a step of the voltage needs the fine step; one that joins the
+                # current arc smoothly the coarser
+                h_v = self.h_fine if (first_fine and not pieces) else self.h_smooth
+                watch = lambda xs, a, j, sv: reached(xs) | (s * xs[2] > self.limits.i_max)  # noqa: E731
+                tg, xg, k = _fly(plant, x, t, lambda _x: h_v, V, None, 0.0, watch, self.t_stop)
+            if k is None:
+                return None
+            if reached(xg[:, k:k + 1])[0]:
+                pieces.append(Flown(t, float(tg[k]), tg[:k + 1], xg[:, :k + 1], plant, None if on_arc else V,
+                                    I if on_arc else None, V))
+                return pieces
+            # the event inside step k-1 -> k
+            xk, h = xg[:, k - 1], float(tg[k] - tg[k - 1])
+            if on_arc:
+                dt = _root_in_step(lambda d: -s * self.one_held(xk, d)[3], h)
+                x_new = self.one_held(xk, dt)[0]
+            else:
+                dt = _root_in_step(lambda d: s * self.one_volt(xk, d, V)[0][2] - self.limits.i_max, h)
+                x_new = self.one_volt(xk, dt, V)[0]
+                x_new[2] = I
+            t_new = float(tg[k - 1] + dt)
+            pieces.append(Flown(t, t_new, tg[:k], xg[:, :k], plant, None if on_arc else V,
+                                I if on_arc else None, V))
+            t, x, on_arc = t_new, x_new, not on_arc
+        return None
+
+    @staticmethod
+    def cut(pieces: list, ts: float) -> list:
+        """``pieces`` up to the switch at ``ts``."""
+        kept = [q for q in pieces if q.t0 < ts]
+        q = kept[-1]
+        if isinstance(q, Flown):
+            n = int(np.searchsorted(q.tg, ts, side="right"))
+            kept[-1] = Flown(q.t0, ts, q.tg[:n], q.xg[:, :n], q.plant, q.v, q.i_held, q.v_limit)
+        else:
+            kept[-1] = Piece(q.t0, ts, q.phi0, q.c)
+        return kept
+
+    @staticmethod
+    def state_at(pieces: list, ts: float):
+        """``phi, w, a, j`` at ``ts`` on the piece that holds it."""
+        pc = next((q for q in pieces if q.t0 <= ts <= q.t1), pieces[-1])
+        return [float(np.asarray(z).ravel()[0]) for z in pc.at(np.array([ts]))]
+
+
 def bang_bang_pieces(plant: SymbolicPlant, limits: Limits, x0, w1: float) -> list[Flown] | None:
     """The minimum-time change from the steady state ``x0 = (phi0, w0, i0)`` to ``w1`` with ``a = 0``, under
     the voltage and current limits alone, as pieces flown by the model; None when it cannot be built.
@@ -482,113 +633,106 @@ def bang_bang_pieces(plant: SymbolicPlant, limits: Limits, x0, w1: float) -> lis
     ``s v_max``; ``v = s v_max`` again (the back-EMF lowers the current); and from the switching time
     ``t_s`` on, ``v = -s v_max`` (the current falls as fast as the amplifier can drive it) until the
     acceleration is zero.  ``t_s`` is where that stop lands on ``w1`` (a root in one variable, by secant
-    steps: the stop lands later the later the switch).  The cogging torque (mN.m against the current limit's N.m) is left
-    to the check of the result against the OCP (tests/profiles/test_closed_form.py).
+    steps: the stop lands later the later the switch).  The cogging torque (mN.m against the current
+    limit's N.m) is left to the check of the result against the OCP (tests/profiles/test_closed_form.py).
     """
-    x0 = np.asarray(x0, float)
-    w0 = float(x0[1])
-    s = 1.0 if w1 > w0 else -1.0
-    V, I = s * limits.v_max, s * limits.i_max
-    p = plant.p
-    volt, held = _steps(plant.f_v, plant.accel, plant.jerk, p.size)
-    tau_e = plant.param("L") / plant.param("R")
-    stiff = float(np.max(plant.stiffness(np.array([[x0[0]], [w0], [I]]), V)))
-    h_fine = min(FINE[0] * tau_e, FINE[1] / stiff)
-    h_smooth = min(SMOOTH[0] * tau_e, SMOOTH[1] / stiff)
-    n_cog = plant.param("N_cog") if "N_cog" in plant.p_names else 0.0
-    scales = [plant.param(n) for n in LOW_SPEED_SCALES if n in plant.p_names]
-    zone = HELD_FLIP_ZONE * max(scales) if scales else 0.0
-    a_best, a_up, _w = current_limited_acceleration(plant, limits, w0, w1)  # a_up: the slowest rate's best
-    if not a_up > 0:
+    fl = _Flight(plant, limits, x0, w1)
+    if not fl.a_up > 0:
         return None
-    t_stop = 4.0 * abs(w1 - w0) / a_up + 100 * tau_e  # far beyond any reach of w1
-
-    def held_step(x):
-        h = HELD_PER_TAU * tau_e
-        if n_cog > 0:
-            h = min(h, 2 * np.pi / (3 * n_cog * max(abs(w0), abs(w1))) / HELD_PER_COG)
-        # near zero rate (where this chunk's rates, at most a_best h CHUNK on, reach the flip's zone) a step
-        # that changes the rate by a quarter of the smallest low-speed scale
-        w_a, w_b = x[1], x[1] + s * a_best * h * CHUNK
-        if scales and min(w_a, w_b) <= zone and max(w_a, w_b) >= -zone:
-            h = min(h, 0.25 * min(scales) / a_best)
-        return h
-
-    def one_volt(x, dt, v):
-        xn, a, j = volt(x, dt, v, p)
-        return np.asarray(xn).ravel(), float(a), float(j)
-
-    def one_held(z, dt):
-        zn, a, j, sv = held(z[:2], dt, I, V, p)
-        return np.r_[np.asarray(zn).ravel(), I], float(a), float(j), float(sv)
-
-    pieces: list[Flown] = []
-    t, x, on_arc = 0.0, x0.copy(), False
-    for _ in range(MAX_ARCS):
-        reached = lambda xs: s * (xs[1] - w1) > 0  # noqa: E731
-        if on_arc:
-            watch = lambda xs, a, j, sv: reached(xs) | (s * sv < 0)  # noqa: E731
-            tg, xg, k = _fly(plant, x, t, held_step, None, I, V, watch, t_stop)
-        else:
-            watch = lambda xs, a, j, sv: reached(xs) | (s * xs[2] > limits.i_max)  # noqa: E731
-            # the first arc starts with a step of the voltage, a later one joins the current arc smoothly
-            h_v = h_fine if not pieces else h_smooth
-            tg, xg, k = _fly(plant, x, t, lambda _x: h_v, V, None, 0.0, watch, t_stop)
-        if k is None:
-            return None
-        xk = xg[:, k - 1]
-        if reached(xg[:, k:k + 1])[0]:
-            pieces.append(Flown(t, float(tg[k]), tg[:k + 1], xg[:, :k + 1], plant, None if on_arc else V,
-                                I if on_arc else None, V))
-            break
-        # the event inside step k-1 -> k
-        if on_arc:
-            dt = _root_in_step(lambda d: -s * one_held(xk, d)[3], tg[k] - tg[k - 1])
-            x_new = one_held(xk, dt)[0]
-        else:
-            dt = _root_in_step(lambda d: s * one_volt(xk, d, V)[0][2] - limits.i_max, tg[k] - tg[k - 1])
-            x_new = one_volt(xk, dt, V)[0]
-            x_new[2] = I
-        t_new = float(tg[k - 1] + dt)
-        pieces.append(Flown(t, t_new, tg[:k], xg[:, :k], plant, None if on_arc else V, I if on_arc else None, V))
-        t, x, on_arc = t_new, x_new, not on_arc
-    else:
+    s, V = fl.s, fl.V
+    pieces = fl.arcs(0.0, fl.x0, False, True)
+    if pieces is None:
         return None
-
-    def start(ts):
-        pc = next((q for q in pieces if q.t0 <= ts <= q.t1), pieces[-1])
-        return pc.state(np.array([ts]))[:, 0]
 
     def stop(ts):
         """The ``v = -V`` stop from the switch at ``ts``: its grid and its end (``a = 0``)."""
-        xs = start(ts)
-        tg, xg, k = _fly(plant, xs, ts, lambda _x: h_fine, -V, None, 0.0, lambda xq, a, j, sv: s * a <= 0,
-                         ts + t_stop)
+        pc = next((q for q in pieces if q.t0 <= ts <= q.t1), pieces[-1])
+        xs = pc.state(np.array([ts]))[:, 0]
+        tg, xg, k = _fly(plant, xs, ts, lambda _x: fl.h_fine, -V, None, 0.0, lambda xq, a, j, sv: s * a <= 0,
+                         ts + fl.t_stop)
         if k is None:
             raise ValueError("the stop did not end")
         xk = xg[:, k - 1]
 
         def a_and_j(d):
-            _x, a, j = one_volt(xk, d, -V)
+            _x, a, j = fl.one_volt(xk, d, -V)
             return -s * a, -s * j
 
         dt = _root_in_step(lambda d: a_and_j(d)[0], tg[k] - tg[k - 1], a_and_j)
-        x_end = one_volt(xk, dt, -V)[0]
+        x_end = fl.one_volt(xk, dt, -V)[0]
         return tg[:k], xg[:, :k], float(tg[k - 1] + dt), x_end
 
     t_reach = pieces[-1].t1
     g = lambda q: s * (stop(q)[3][1] - w1)  # noqa: E731
     try:
-        g_hi = g(t_reach)
-        slope = abs(float(pieces[-1].at(np.array([t_reach]))[2][0]))
-        ts = _switch(g, t_reach, g_hi, slope)
+        ts = _switch(g, t_reach, g(t_reach), abs(fl.state_at(pieces, t_reach)[2]))
         tg, xg, T, x_end = stop(ts)
     except ValueError:
         return None
-    if not abs(x_end[1] - w1) <= 1e-9 * abs(w1 - w0):
+    if not abs(x_end[1] - w1) <= 1e-9 * abs(w1 - fl.w0):
         return None
-    kept = [q for q in pieces if q.t0 < ts]
-    q = kept[-1]
-    n = int(np.searchsorted(q.tg, ts, side="right"))
-    kept[-1] = Flown(q.t0, ts, q.tg[:n], q.xg[:, :n], plant, q.v, q.i_held, q.v_limit)
-    return kept + [Flown(ts, T, tg, xg, plant, -V, None, V)]
+    return _Flight.cut(pieces, ts) + [Flown(ts, T, tg, xg, plant, -V, None, V)]
+
+
+def jerk_limited_pieces(plant: SymbolicPlant, limits: Limits, x0, w1: float) -> list | None:
+    """The minimum-time change from the steady state ``x0`` to ``w1`` with ``a = 0`` under a jerk limit
+    ``J = j_max`` where the current limit binds (and no acceleration limit below it), as pieces; None when it
+    cannot be built.
+
+    The structure of the bang-bang voltage with the jerk in place of the voltage: the jerk ``s J`` from rest
+    until the current reaches ``s i_max`` (a polynomial :class:`Piece`, the current from the model's inverse
+    dynamics); the current held (:class:`Flown`) while the voltage holds it, ``v = s v_max`` after; from the
+    switching time ``t_s`` on, the jerk ``-s J`` until ``a = 0`` (a polynomial; it lands on
+    ``w_s + s a_s^2 / (2 J)``, so ``t_s`` is a root in one variable).  Not a theorem here: the OCP of the
+    same request is the check (tests/profiles/test_closed_form.py).
+    """
+    fl = _Flight(plant, limits, x0, w1)
+    J = limits.j_max
+    if not (fl.a_up > 0 and math.isfinite(J)):
+        return None
+    s, I = fl.s, fl.I
+    phi0, w0 = float(fl.x0[0]), fl.w0
+    # the rise: a = s J t until the current reaches I (before a reaches a_best, the most the current gives)
+    t_cap = 1.05 * fl.a_best / J
+    rise = Piece(0.0, t_cap, phi0, (w0, 0.0, s * J / 2))
+
+    def current(t):
+        phi, w, a, j = rise.at(np.atleast_1d(t))
+        return s * inverse_dynamics(plant, phi, w, a, j).i - limits.i_max
+
+    ts_grid = np.linspace(0.0, t_cap, 65)
+    ci = current(ts_grid)
+    over = np.flatnonzero(ci > 0)
+    if not over.size:
+        return None
+    k = int(over[0])
+    if k == 0:
+        return None
+    from scipy.optimize import brentq
+
+    t1 = float(brentq(lambda q: float(current(q)[0]), ts_grid[k - 1], ts_grid[k], xtol=EVENT_XTOL,
+                      rtol=4 * np.finfo(float).eps))
+    phi1, w_1, _a, _j = (float(z[0]) for z in rise.at(np.array([t1])))
+    if s * (w_1 - w1) >= 0:
+        return None  # w1 reached before the current binds: not this case (the S-curve's)
+    rise = Piece(0.0, t1, phi0, rise.c)
+    arcs = fl.arcs(t1, np.array([phi1, w_1, I]), True, False)
+    if arcs is None:
+        return None
+    pieces = [rise] + arcs
+
+    def g(q):
+        _phi, w, a, _j = _Flight.state_at(pieces, q)
+        return s * (w + s * a * a / (2 * J) - w1)
+
+    t_reach = pieces[-1].t1
+    try:
+        g_hi = g(t_reach)
+        if not g(t1) < 0:
+            return None
+        ts = _switch(g, t_reach, g_hi, abs(_Flight.state_at(pieces, t_reach)[2]))
+    except ValueError:
+        return None
+    phi_s, w_s, a_s, _j = _Flight.state_at(pieces, ts)
+    tau = abs(a_s) / J
+    return _Flight.cut(pieces, ts) + [Piece(ts, ts + tau, phi_s, (w_s, a_s, -s * J / 2))]

@@ -432,8 +432,10 @@ def _closed_min_time(plant: SymbolicPlant, limits: Limits, w0: float, w1: float,
 
     * With a jerk limit, the S-curve at the lower bound's acceleration (``min(a_max, a_best)``) takes exactly
       the lower bound's time: when its motion meets every limit, nothing is faster.
-    * Else the bang-bang voltage (:func:`_bang_bang`), the optimum under the voltage and current limits,
-      when it meets the others.
+    * Else, with a jerk limit and no acceleration limit below the current's, the jerk-limited rise to the
+      current limit, the current held, the jerk-limited stop (:func:`closed_form.jerk_limited_pieces`).
+    * Else, without a jerk limit, the bang-bang voltage (:func:`_bang_bang`), the optimum under the voltage
+      and current limits, when it meets the others.
     """
     A = min(limits.a_max, current_limited_acceleration(plant, limits, w0, w1)[0])
     if math.isfinite(limits.j_max) and scurve_time(w1 - w0, A, limits.j_max) <= T_lb * (1 + 1e-12):
@@ -445,6 +447,11 @@ def _closed_min_time(plant: SymbolicPlant, limits: Limits, w0: float, w1: float,
             got = cf.closed_form_profile(plant, limits, cf.scurve_pieces(w0, w1, A, limits.j_max, phi0), cf.SCURVE)
             if got is not None:
                 return got
+    if math.isfinite(limits.j_max):
+        if limits.a_max < current_limited_acceleration(plant, limits, w0, w1)[0]:
+            return None  # the acceleration limit binds somewhere, the current elsewhere: the OCP
+        pieces = cf.jerk_limited_pieces(plant, limits, _start_state(plant, phi0, w0)[0], w1)
+        return None if pieces is None else cf.closed_form_profile(plant, limits, pieces, cf.JERK_LIMITED)
     return _bang_bang(plant, limits, w0, w1, phi0)
 
 
