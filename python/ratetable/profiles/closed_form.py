@@ -1,4 +1,4 @@
-"""Closed-form optima: the S-curve, the quintic and the bang-bang voltage, when they meet every limit.
+"""Closed-form optima: the S-curve, the quintic, the bang-bang voltage, when they meet every limit.
 
 Why
 ---
@@ -24,6 +24,9 @@ constraints on the *motion* are the limits.  Two of the kinds then have a known 
   the current is held at ``+-i_max``: :func:`bang_bang_pieces` flies that law on the model (RK4) and
   finds its one switch to ``-v_max`` by root finding.  Its motion is not a polynomial but the model's
   response to the voltage, as pieces (:class:`Flown`) with the same ``at(t)``.
+* **minimum time under a jerk limit where the current binds** (:func:`jerk_limited_pieces`): the
+  same structure with ``+-j_max`` in place of the voltage's steps.  Not derived here; checked against
+  the OCP of the same requests (never faster, within half an interval).
 
 Then no OCP is solved: the motion is evaluated in closed form on nodes that resolve what a
 ``v_ff`` linear between nodes must carry, and ``v_ff`` is the real model's inverse dynamics

@@ -27,8 +27,10 @@ substeps.  A solution slower than that S-curve is a local minimum from a bad
 warm start and is re-solved cold.
 
 Closed forms first: where the optimum is known (the S-curve at the time lower bound, the quintic, the
-quintic rises at the acceleration limit) and meets every limit, it is returned as a prescribed motion
-without an OCP (:mod:`ratetable.profiles.closed_form`; ``method="ocp"`` solves the OCP anyway).
+quintic rises at the acceleration limit; the bang-bang voltage where the current and voltage limits bind,
+the jerk-limited rise to the current limit under a jerk limit) and meets every limit, it is returned
+without an OCP (:mod:`ratetable.profiles.closed_form`; ``method="ocp"`` solves the OCP anyway).  Those
+two current-limited ones need no S-curve (their ``bounds`` hold ``None`` for it).
 
 Limits between nodes: where the rate comes near zero the friction flips
 faster than a node spacing, so the OCP is solved on a model whose friction
@@ -358,10 +360,11 @@ def min_time(plant: SymbolicPlant, w0: float, w1: float, limits: Limits | None =
         :data:`MIN_TIME_WARM_RADIUS` (farther neighbours measured slower
         than a cold start).
     method : str
-        ``'auto'`` (default): when the feasible S-curve takes exactly the lower bound's time and meets
-        every limit along its motion, it is the optimum and is returned without an OCP
-        (:mod:`ratetable.profiles.closed_form`); otherwise, and always with ``'ocp'`` or an explicit
-        ``N``, the OCP is solved.
+        ``'auto'`` (default): a closed form when one meets every limit along its motion, without an OCP
+        (:mod:`ratetable.profiles.closed_form`): the S-curve when it takes exactly the lower bound's
+        time; where the current binds, the bang-bang voltage (no jerk limit) or the jerk-limited rise to
+        the current limit (see :func:`_closed_min_time`); otherwise, and always with ``'ocp'`` or an
+        explicit ``N``, the OCP is solved.
 
     Raises
     ------
