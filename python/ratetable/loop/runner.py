@@ -149,8 +149,11 @@ class LoopRunner:
         self._stop = [False]
         self._w_held = [math.nan]
         self._phi_held = [math.nan]
-        src.activate()
+        # everything the loop prepares goes before activate(): a real table's clock starts there (and the
+        # emulator's, free-running), so whatever ran after it (importing and choosing the compiled law took
+        # 5 ms idle, 17-29 ms under load) made the first periods' commands late
         law = self._compiled_law()
+        src.activate()
         k, state, error = 0, "complete", None
         wall0 = time.perf_counter()
         try:
