@@ -20,6 +20,7 @@ import math
 import socket
 import struct
 import threading
+import time
 import zlib
 
 from ratetable.emulator.faults import FaultSettings, StreamFaults
@@ -41,6 +42,7 @@ class Stream:
         self.table = server.table
         self.seq = 0          # seq of the next data frame
         self.sent_seq = -1    # seq of the last data frame sent
+        self.t_sent = 0.0     # wall time (perf_counter) the table handed that frame to the link [s]
         self.alive = True
         self.bad_frames = 0
         self.refused = 0      # command frames not applied: this stream's session does not hold control
@@ -75,6 +77,7 @@ class Stream:
                                   cmd_seq & 0xFFFFFFFF, self.n) + self._vals.pack(*values)
             data = body + self._crc.pack(zlib.crc32(body))
             self.sent_seq = self.seq & 0xFFFFFFFF
+            self.t_sent = time.perf_counter()  # before the fault switches: a delay is the link's, not the table's
             self.seq += 1
             out, close = self.faults.apply(data, self.sent_seq, k)
             try:

@@ -357,6 +357,15 @@ class EmulatedTable:
                     continue
                 if now > self._deadline + self.dt / self.speed:
                     self.overruns += 1
+                # past the deadline and the host has not answered yet: it still has dt / speed from the moment
+                # its frame went out (command_frame wakes us when the answer comes)
+                until = self._host_due()
+                while now < until and not self.shutdown.is_set() and self.running:
+                    cond.wait(until - now)
+                    now = time.perf_counter()
+                    until = self._host_due()
+                if not self.running:
+                    continue
                 self._deadline += self.dt / self.speed
                 if not self._step():
                     continue
@@ -364,6 +373,26 @@ class EmulatedTable:
                 streams = list(self.streams)
             for s in streams:  # outside the lock: a slow reader does not hold the commands up
                 s.send(*frame)
+
+    def _host_due(self) -> float:
+        """Free-running HOST mode: the wall time (perf_counter) until which the period may wait for the
+        command answering the current frame, ``dt / speed`` after that frame went out; 0 when there is none
+        to wait for (another mode, no controlling stream, or the command is here).
+
+        A period starts at its deadline, or, when the host's command is not there yet, as soon as it comes
+        but at the latest ``dt / speed`` after the frame it answers went out: the host always gets its full
+        ``dt / speed``, counted from its frame.  When this process ran late itself (the OS did not run the
+        clock on time, or a fault switch held the frame in the link), the periods it owes do not run back to
+        back with no time for the host (every command late whatever the host did): each runs as soon as its
+        answer comes, so the clock catches up on its schedule at the host's pace.  Only periods whose command
+        is missing move the schedule, by the table's own time per period at most."""
+        st = self.controller_stream
+        if self.mode != "HOST" or st is None:
+            return 0.0
+        cmd = self.cmd
+        if cmd is not None and cmd[1] == st.sent_seq:
+            return 0.0
+        return st.t_sent + self.dt / self.speed
 
     def _trip(self, message: str) -> None:
         self.fault = True

@@ -311,8 +311,9 @@ class TableDriver:
             raise err
         return reply
 
-    def write(self, command: str) -> None:
-        """A command: the table must answer ``OK``; then the error queue is read (``check_errors``)."""
+    def write(self, command: str, check_errors: bool | None = None) -> None:
+        """A command: the table must answer ``OK``; then the error queue is read (``check_errors``: this
+        call's choice, None the driver's)."""
         reply = self.ask(command)
         if reply.startswith(P.ERR + " "):
             err = self._parse_error(command, reply)
@@ -320,7 +321,7 @@ class TableDriver:
             raise err
         if reply != P.OK:
             raise DriverError(f"{self.address}: {command!r} -> unexpected reply {reply[:80]!r} (expected {P.OK!r})")
-        if self.check_errors:
+        if self.check_errors if check_errors is None else check_errors:
             errs = self.errors()
             if errs:
                 code, msg = errs[0]

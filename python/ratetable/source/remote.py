@@ -186,7 +186,13 @@ class RemoteTable(TableSource):
         self._hb_every = max(1, int(wd / (4 * dt))) if wd > 0 else 0
 
     def _activate(self) -> None:
-        self.driver.write("MODE:HOST" if self.loop == "host" else "PROF:START")
+        if self.loop == "host":
+            # the table's clock starts with :MODE:HOST and frame 0 is due dt / speed later: no error-queue
+            # round trip after it (that took up to 3.5 ms on a loaded host, and made frame 0's command late);
+            # a refusal is the reply itself, and a fault the table latches later is in every frame's status
+            self.driver.write("MODE:HOST", check_errors=False)
+        else:
+            self.driver.write("PROF:START")
 
     # -- the link ------------------------------------------------------------------------------------
     def _event(self, what: str, f=None, **data) -> None:
