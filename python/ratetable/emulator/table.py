@@ -138,6 +138,9 @@ class EmulatedTable:
             self.pi.reset()
             self._ref.w = 0.0
             self.cmd = None           # newest command frame of the controlling stream: (seq, ack, flags, v)
+            self.cmd_t = 0.0          # its arrival (perf_counter) [s]
+            self.cmd_before, self.cmd_before_t = None, 0.0   # the one before it, and its arrival
+            self._due = math.inf      # free-running: wall time the current period was due (commands after it are late)
             self.applied_seq = 0xFFFFFFFF
             self.late = False
             self.n_late = 0
@@ -298,7 +301,8 @@ class EmulatedTable:
                     stream.session.push(-203, f"{P.ERRORS[-203]}; command frames of {stream.session.name} are not "
                                               f"applied: only the controlling client's stream drives the table")
                 return
-            self.cmd = (seq, ack, flags, v)
+            self.cmd_before, self.cmd_before_t = self.cmd, self.cmd_t
+            self.cmd, self.cmd_t = (seq, ack, flags, v), time.perf_counter()
             self.t_command = self.k * self.dt
             if not (self.lockstep and self.running and ack == stream.sent_seq):
                 self.cond.notify_all()
@@ -359,6 +363,8 @@ class EmulatedTable:
                     self.overruns += 1
                 # past the deadline and the host has not answered yet: it still has dt / speed from the moment
                 # its frame went out (command_frame wakes us when the answer comes)
+                st = self.controller_stream
+                self._due = max(self._deadline, st.t_sent + self.dt / self.speed) if st is not None else self._deadline
                 until = self._host_due()
                 while now < until and not self.shutdown.is_set() and self.running:
                     cond.wait(until - now)
@@ -394,6 +400,17 @@ class EmulatedTable:
             return 0.0
         return st.t_sent + self.dt / self.speed
 
+    def _command_at(self, due: float):
+        """The newest command frame that had arrived by wall time ``due`` (the period's due time; lockstep:
+        infinite), or None (then the voltage applied last is held).  A command that came after it is late
+        even when this thread, itself late, runs the period after it came: the table decides at the due time,
+        not when the OS gave it the CPU."""
+        if self.cmd is not None and self.cmd_t <= due:
+            return self.cmd
+        if self.cmd_before is not None and self.cmd_before_t <= due:
+            return self.cmd_before
+        return None
+
     def _trip(self, message: str) -> None:
         self.fault = True
         self.fault_reason = message
@@ -406,7 +423,7 @@ class EmulatedTable:
         if self.watchdog_s and not self.wd_tripped and self.drive_on:
             self._watchdog(t)
         if self.mode == "HOST":
-            cmd = self.cmd
+            cmd = self._command_at(self._due)
             ok = cmd is not None and stream is not None and cmd[1] == stream.sent_seq
             if cmd is not None and not cmd[2] & P.CMD_FLAGS["no_command"]:
                 self.v, self.applied_seq = cmd[3], cmd[0]
