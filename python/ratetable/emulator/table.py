@@ -335,9 +335,9 @@ class EmulatedTable:
 
     # -- the clock ----------------------------------------------------------------------------------
     def _clock(self) -> None:
-        """Free-running: the periods on their deadlines.  Lockstep: the periods run in the stream's reader
-        thread (:meth:`command_frame`); the clock only faults the table when none came for
-        :data:`~ratetable.hardware.protocol.LOCKSTEP_TIMEOUT_S`."""
+        """Free-running: the periods on their deadlines (see :meth:`_host_due`).  Lockstep: the periods run
+        in the stream's reader thread (:meth:`command_frame`); the clock only faults the table when none came
+        for :data:`~ratetable.hardware.protocol.LOCKSTEP_TIMEOUT_S` while a controlling stream is open."""
         lock, cond = self.lock, self.cond
         while not self.shutdown.is_set():
             with lock:
@@ -345,6 +345,12 @@ class EmulatedTable:
                     cond.wait(0.1)
                     continue
                 if self.lockstep:
+                    if self.controller_stream is None:
+                        # no host that could answer (its run ended, the stream closed): the table waits,
+                        # frozen, for the next one, whose *RST and mode command restart the clock; no fault
+                        self._t_step = time.monotonic()
+                        cond.wait(0.1)
+                        continue
                     idle = time.monotonic() - self._t_step
                     if idle > P.LOCKSTEP_TIMEOUT_S:
                         self._trip(f"lockstep: no command frame for frame {self.k} within "
