@@ -6,13 +6,16 @@ in-process run computes; the frames carry float64 values unchanged; the trajecto
 relative (in practice bit for bit).
 
 Free-running at ``--speed``: a command is applied in its period when it reaches the table within the period's
-wall time ``dt / speed`` (2 ms here); otherwise the table holds the previous command for one period and flags
-the next frame ``cmd_late``.  Whether that happens is a matter of the round trip (frame out, the host's
-estimator and controller, command back: p50 ~0.15 ms on loopback, but p99 up to ~5 ms when other jobs share
-the 2 cores and the scheduler stalls a process), so the test does not assume it never does: up to the first
-late command the run must equal the in-process one to 1e-9; after it, the deviation of the rate reading must
-stay within the late commands' torque impulses (:func:`_late_bound`).  The count and the measured host times
-are printed.
+wall time ``dt / speed`` (2 ms here) of its frame going out; otherwise the table holds the previous command for
+one period and flags the next frame ``cmd_late``.  Whether that happens is a matter of the round trip (frame
+out, the host's estimator and controller, command back: p50 ~0.2 ms on loopback, but the OS runs a process
+several ms late now and then when other jobs share the 2 cores), so the test does not assume it never does: up
+to the first late command the run must equal the in-process one to 1e-9; after it, the deviation of the rate
+reading must stay within the late commands' torque impulses (:func:`_late_bound`).  Fewer than half the
+commands may be late: the host's own time per period is ~0.2 ms of the 2 ms, so a host late in half its
+periods is not keeping up at all (docs/protocol.md, "Timing: one period", measured counts: 16-37 late of 800
+at load average 2-4, 25-66 with a one-core spin beside it).  The count and the measured host times are
+printed.
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ from ratetable.compose import build_run
 from ratetable.config.loader import loads as loads_config
 from ratetable.hardware import protocol as P
 from ratetable.profiles import Profile
+from ratetable.source.remote import HOST_BIN_S
 
 COLUMNS = ("t", "i_motor", "enc_phi", "gyro_w", "acc_t", "acc_c", "w_ref", "v_cmd")
 DURATION = 0.8   # s of table time
@@ -142,8 +146,9 @@ def test_free_running_host_loop_matches_within_the_late_commands(fmu_config, pro
           f"host time per period {src['host_period_s']}")
     assert late < n // 2, f"{late} of {n} commands late at dt/speed = {1e3 / 1000 / speed:g} ms"
     # a period whose host time alone exceeded dt / speed cannot have had its command on time: the table must
-    # have flagged at least those
+    # have flagged at least those (but the last period's flag would be in frame n, which the run never reads)
     slow = run.source.periods_over(1e-3 / speed)
+    slow -= int(run.source.last_host_s / HOST_BIN_S) >= math.ceil(1e-3 / speed / HOST_BIN_S)  # periods_over's bins
     assert late >= slow, f"{slow} periods took the host longer than dt/speed, the table flagged only {late} late"
     if late == 0:
         _assert_same(rec, ref, COLUMNS)

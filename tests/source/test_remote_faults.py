@@ -168,6 +168,13 @@ def test_delayed_frames_are_late_commands_and_a_stall_beyond_the_timeout_ends_th
     print(f"{len(delayed)} frames delayed ({len(isolated)} isolated), {src.late} late commands; isolated "
           f"delayed frames whose command was late: {len(missed)}")
     assert isolated and missed == isolated
+    # the 9 periods a hold leaves the table owing run as soon as the host answers each, not back to back with
+    # no time for it (which made every one of them late whatever the host did: docs/protocol.md, "Timing: one
+    # period"); the host answers in ~0.2 ms of the 5 ms it has, so most of them must be on time
+    owed = [k + j for k in isolated for j in range(1, 10)]
+    late_owed = sum(p in late for p in owed)
+    print(f"periods owed after the isolated holds: {len(owed)}, late {late_owed}")
+    assert late_owed < len(owed) / 2
     # stall: the controller hangs 2 s at sample 100; the driver's timeout (1 s) ends the run, naming it
     with running_emulator("--speed", "1", "--fault", "stall_s=2", "--fault", "stall_at=100", config=table_config,
                           fmu=table_fmu) as address:

@@ -8,12 +8,14 @@ streams.  The protocol is docs/protocol.md; this module implements it from that 
 
 One period ``k`` of the clock (``t_k = k dt``), after the frame of sample ``k`` was sent:
 
-1. wait: free-running, until the period's deadline (``dt / speed`` of wall time after the previous one);
-   in lockstep, until the controlling stream's command frame that answers frame ``k`` (bounded:
+1. wait: free-running, until the period's deadline (``dt / speed`` of wall time after the previous one), and
+   in HOST mode, when the command answering frame ``k`` is not there yet, on until it comes or ``dt / speed``
+   after frame ``k`` went out (the *due time*: :meth:`EmulatedTable._host_due`); in lockstep, until the
+   controlling stream's command frame that answers frame ``k`` (bounded while that stream is open:
    :data:`~ratetable.hardware.protocol.LOCKSTEP_TIMEOUT_S`, then a fault);
-2. the command of the period: HOST mode, the newest command frame received (``cmd_late`` in the next frame's
-   status if it does not answer frame ``k``); RATE/POS/profile, the built-in PI on the gyro reading toward the
-   shaped demand; IDLE, estop or interlock open, 0 V;
+2. the command of the period: HOST mode, the newest command frame received by the due time (``cmd_late`` in
+   the next frame's status if it does not answer frame ``k``); RATE/POS/profile, the built-in PI on the gyro
+   reading toward the shaped demand; IDLE, estop or interlock open, 0 V;
 3. ``FmuTable.write(v)`` integrates to ``t_{k+1}``; ``FmuTable.read`` samples frame ``k + 1``; limits are
    checked on it; it is sent to every open stream.
 

@@ -169,6 +169,8 @@ class RemoteTable(TableSource):
                        else 0.0)
         self.stop_error = None
         self._host_hist = np.zeros(HOST_BINS, np.int64)
+        self.last_host_s = math.nan  # the host's time in the last period written (its cmd_late, if any, is in
+        #                              the next frame, which a run that ends there never reads)
         self.frames = self.late = 0
         self.late_periods = array("q")  # compact: a list of ints costs 36 B each
         self.status_seen = 0
@@ -313,12 +315,17 @@ class RemoteTable(TableSource):
             raise DriverError(f"{self.address}: the controller gave a non-finite command {v_cmd!r} at t = {f.t!r} s")
         else:
             flags = 0
+        # the host's time ends when the command is handed to the socket: the send wakes the table's reader,
+        # and the OS may well run it (and others) before this process returns from the call; a clock read
+        # after the send put that wait, which the command did not, into the host's time
+        t_cmd = time.perf_counter()
         try:
             if flags is not None:
                 self.stream.send_command(f.seq, 0.0 if flags else v_cmd, flags)
         except DriverError as exc:
             raise self._lost(exc) from None
-        j = int((time.perf_counter() - self._t_recv) / HOST_BIN_S)
+        self.last_host_s = t_cmd - self._t_recv
+        j = int(self.last_host_s / HOST_BIN_S)
         self._host_hist[j if j < HOST_BINS else HOST_BINS - 1] += 1
         self._cur = None
         self._k += 1
@@ -335,7 +342,8 @@ class RemoteTable(TableSource):
                 self.stream.close()
 
     def host_times(self) -> dict:
-        """Host time per period (frame received -> its command sent) [s]: p50, p99, max (bin upper edges)."""
+        """Host time per period (frame received -> its command handed to the socket) [s]: p50, p99, max (bin
+        upper edges)."""
         h = self._host_hist
         c = np.cumsum(h)
         n = int(c[-1])
@@ -343,8 +351,8 @@ class RemoteTable(TableSource):
         return {"p50": q[50], "p99": q[99], "max": float((np.flatnonzero(h)[-1] + 1) * HOST_BIN_S), "n": n}
 
     def periods_over(self, seconds: float) -> int:
-        """Periods of the last run whose host time (frame received -> command sent) exceeded ``seconds``
-        for certain (the histogram bins that start at or beyond it)."""
+        """Periods of the last run whose host time (frame received -> command handed to the socket) exceeded
+        ``seconds`` for certain (the histogram bins that start at or beyond it)."""
         j = int(math.ceil(seconds / HOST_BIN_S))
         return int(self._host_hist[j:].sum()) if j < HOST_BINS else 0
 
