@@ -13,9 +13,9 @@ several ms late now and then when other jobs share the 2 cores), so the test doe
 to the first late command the run must equal the in-process one to 1e-9; after it, the deviation of the rate
 reading must stay within the late commands' torque impulses (:func:`_late_bound`).  Fewer than half the
 commands may be late: the host's own time per period is ~0.2 ms of the 2 ms, so a host late in half its
-periods is not keeping up at all (docs/protocol.md, "Timing: one period", measured counts: 16-37 late of 800
-at load average 2-4, 25-66 with a one-core spin beside it).  The count and the measured host times are
-printed.
+periods is not keeping up at all (docs/protocol.md, "Timing: one period", measured: 13-37 late of 800 at load
+average 2.3-4.2 from other jobs, 19-86 with a one-core spin beside them).  The count and the measured host
+times are printed.
 """
 
 from __future__ import annotations
