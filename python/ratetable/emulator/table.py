@@ -8,12 +8,14 @@ streams.  The protocol is docs/protocol.md; this module implements it from that 
 
 One period ``k`` of the clock (``t_k = k dt``), after the frame of sample ``k`` was sent:
 
-1. wait: free-running, until the period's deadline (``dt / speed`` of wall time after the previous one);
-   in lockstep, until the controlling stream's command frame that answers frame ``k`` (bounded:
+1. wait: free-running, until the period's deadline (``dt / speed`` of wall time after the previous one), and
+   in HOST mode, when the command answering frame ``k`` is not there yet, on until it comes or ``dt / speed``
+   after frame ``k`` went out (the *due time*: :meth:`EmulatedTable._host_due`); in lockstep, until the
+   controlling stream's command frame that answers frame ``k`` (bounded while that stream is open:
    :data:`~ratetable.hardware.protocol.LOCKSTEP_TIMEOUT_S`, then a fault);
-2. the command of the period: HOST mode, the newest command frame received (``cmd_late`` in the next frame's
-   status if it does not answer frame ``k``); RATE/POS/profile, the built-in PI on the gyro reading toward the
-   shaped demand; IDLE, estop or interlock open, 0 V;
+2. the command of the period: HOST mode, the newest command frame received by the due time (``cmd_late`` in
+   the next frame's status if it does not answer frame ``k``); RATE/POS/profile, the built-in PI on the gyro
+   reading toward the shaped demand; IDLE, estop or interlock open, 0 V;
 3. ``FmuTable.write(v)`` integrates to ``t_{k+1}``; ``FmuTable.read`` samples frame ``k + 1``; limits are
    checked on it; it is sent to every open stream.
 
@@ -138,6 +140,9 @@ class EmulatedTable:
             self.pi.reset()
             self._ref.w = 0.0
             self.cmd = None           # newest command frame of the controlling stream: (seq, ack, flags, v)
+            self.cmd_t = 0.0          # its arrival (perf_counter) [s]
+            self.cmd_before, self.cmd_before_t = None, 0.0   # the one before it, and its arrival
+            self._due = math.inf      # free-running: wall time the current period was due (commands after it are late)
             self.applied_seq = 0xFFFFFFFF
             self.late = False
             self.n_late = 0
@@ -298,7 +303,8 @@ class EmulatedTable:
                     stream.session.push(-203, f"{P.ERRORS[-203]}; command frames of {stream.session.name} are not "
                                               f"applied: only the controlling client's stream drives the table")
                 return
-            self.cmd = (seq, ack, flags, v)
+            self.cmd_before, self.cmd_before_t = self.cmd, self.cmd_t
+            self.cmd, self.cmd_t = (seq, ack, flags, v), time.perf_counter()
             self.t_command = self.k * self.dt
             if not (self.lockstep and self.running and ack == stream.sent_seq):
                 self.cond.notify_all()
@@ -331,9 +337,9 @@ class EmulatedTable:
 
     # -- the clock ----------------------------------------------------------------------------------
     def _clock(self) -> None:
-        """Free-running: the periods on their deadlines.  Lockstep: the periods run in the stream's reader
-        thread (:meth:`command_frame`); the clock only faults the table when none came for
-        :data:`~ratetable.hardware.protocol.LOCKSTEP_TIMEOUT_S`."""
+        """Free-running: the periods on their deadlines (see :meth:`_host_due`).  Lockstep: the periods run
+        in the stream's reader thread (:meth:`command_frame`); the clock only faults the table when none came
+        for :data:`~ratetable.hardware.protocol.LOCKSTEP_TIMEOUT_S` while a controlling stream is open."""
         lock, cond = self.lock, self.cond
         while not self.shutdown.is_set():
             with lock:
@@ -341,6 +347,12 @@ class EmulatedTable:
                     cond.wait(0.1)
                     continue
                 if self.lockstep:
+                    if self.controller_stream is None:
+                        # no host that could answer (its run ended, the stream closed): the table waits,
+                        # frozen, for the next one, whose *RST and mode command restart the clock; no fault
+                        self._t_step = time.monotonic()
+                        cond.wait(0.1)
+                        continue
                     idle = time.monotonic() - self._t_step
                     if idle > P.LOCKSTEP_TIMEOUT_S:
                         self._trip(f"lockstep: no command frame for frame {self.k} within "
@@ -357,6 +369,17 @@ class EmulatedTable:
                     continue
                 if now > self._deadline + self.dt / self.speed:
                     self.overruns += 1
+                # past the deadline and the host has not answered yet: it still has dt / speed from the moment
+                # its frame went out (command_frame wakes us when the answer comes)
+                st = self.controller_stream
+                self._due = max(self._deadline, st.t_sent + self.dt / self.speed) if st is not None else self._deadline
+                until = self._host_due()
+                while now < until and not self.shutdown.is_set() and self.running:
+                    cond.wait(until - now)
+                    now = time.perf_counter()
+                    until = self._host_due()
+                if not self.running:
+                    continue
                 self._deadline += self.dt / self.speed
                 if not self._step():
                     continue
@@ -364,6 +387,37 @@ class EmulatedTable:
                 streams = list(self.streams)
             for s in streams:  # outside the lock: a slow reader does not hold the commands up
                 s.send(*frame)
+
+    def _host_due(self) -> float:
+        """Free-running HOST mode: the wall time (perf_counter) until which the period may wait for the
+        command answering the current frame, ``dt / speed`` after that frame went out; 0 when there is none
+        to wait for (another mode, no controlling stream, or the command is here).
+
+        A period starts at its deadline, or, when the host's command is not there yet, as soon as it comes
+        but at the latest ``dt / speed`` after the frame it answers went out: the host always gets its full
+        ``dt / speed``, counted from its frame.  When this process ran late itself (the OS did not run the
+        clock on time, or a fault switch held the frame in the link), the periods it owes do not run back to
+        back with no time for the host (every command late whatever the host did): each runs as soon as its
+        answer comes, so the clock catches up on its schedule at the host's pace.  Only periods whose command
+        is missing move the schedule, by the table's own time per period at most."""
+        st = self.controller_stream
+        if self.mode != "HOST" or st is None:
+            return 0.0
+        cmd = self.cmd
+        if cmd is not None and cmd[1] == st.sent_seq:
+            return 0.0
+        return st.t_sent + self.dt / self.speed
+
+    def _command_at(self, due: float):
+        """The newest command frame that had arrived by wall time ``due`` (the period's due time; lockstep:
+        infinite), or None (then the voltage applied last is held).  A command that came after it is late
+        even when this thread, itself late, runs the period after it came: the table decides at the due time,
+        not when the OS gave it the CPU."""
+        if self.cmd is not None and self.cmd_t <= due:
+            return self.cmd
+        if self.cmd_before is not None and self.cmd_before_t <= due:
+            return self.cmd_before
+        return None
 
     def _trip(self, message: str) -> None:
         self.fault = True
@@ -377,7 +431,7 @@ class EmulatedTable:
         if self.watchdog_s and not self.wd_tripped and self.drive_on:
             self._watchdog(t)
         if self.mode == "HOST":
-            cmd = self.cmd
+            cmd = self._command_at(self._due)
             ok = cmd is not None and stream is not None and cmd[1] == stream.sent_seq
             if cmd is not None and not cmd[2] & P.CMD_FLAGS["no_command"]:
                 self.v, self.applied_seq = cmd[3], cmd[0]
