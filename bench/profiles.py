@@ -19,7 +19,7 @@ Printed per kind and method:
 * the baseline in the same process: the same requests solved cold (no warm
   start, problem already built), and the ratio warm / cold.
 
-Usage: ``python bench/profiles.py [--n 200] [--seed 0] [--method auto|ocp|both] [--limits bench|default]``
+Usage: ``python bench/profiles.py [--n 200] [--seed 0] [--method auto|ocp|both] [--limits bench|default|jerk] [--start rest|random]``
 (``--limits default``: the CLI's limits, no acceleration or jerk limit, so every minimum-time request is
 current-limited: the bang-bang closed form, or with ``--method ocp`` the OCP).  Machine load
 matters: on a shared machine the figures are pessimistic.
@@ -41,14 +41,18 @@ from _figures import figure  # noqa: E402  (bench/ is sys.path[0])
 
 #: Limits of the benchmark (SI): the model's 0.9 V_max / 0.9 I_max, 1200 deg/s^2, 20000 deg/s^3.
 A_MAX, J_MAX = 1200 * DEG, 20000 * DEG
+#: ``--limits``: the acceleration and jerk limits beside the model's 0.9 V_max / 0.9 I_max.
+LIMIT_SETS = {"bench": {"a_max": A_MAX, "j_max": J_MAX}, "default": {}, "jerk": {"j_max": J_MAX}}
 
 
-def requests(kind: str, n: int, rng) -> list[tuple]:
-    """``n`` varied requests: target 60..300 deg/s either way (min-jerk: in 0.4..0.6 s)."""
+def requests(kind: str, n: int, rng, start: str = "rest") -> list[tuple]:
+    """``n`` varied requests: target 60..300 deg/s either way (min-jerk: in 0.4..0.6 s), from rest or (``start
+    = 'random'``) from a rate drawn uniformly in +-300 deg/s (many through zero rate)."""
     w1 = rng.uniform(60, 300, n) * DEG * rng.choice([-1.0, 1.0], n)
+    w0 = np.zeros(n) if start == "rest" else rng.uniform(-300, 300, n) * DEG
     if kind == "min-time":
-        return [(0.0, float(w)) for w in w1]
-    return [(0.0, float(w), float(T)) for w, T in zip(w1, rng.uniform(0.4, 0.6, n))]
+        return [(float(a), float(w)) for a, w in zip(w0, w1)]
+    return [(float(a), float(w), float(T)) for a, w, T in zip(w0, w1, rng.uniform(0.4, 0.6, n))]
 
 
 def solve(plant, limits, kind, req, warm=True, method="auto"):
@@ -130,26 +134,29 @@ def main(argv=None) -> int:
     ap.add_argument("--cold", type=int, default=10, help="requests re-solved cold as the baseline")
     ap.add_argument("--method", choices=("both",) + METHODS, default="both",
                     help="auto (closed form where it is the optimum), ocp (always the OCP) or both (default)")
-    ap.add_argument("--limits", choices=("bench", "default"), default="bench",
+    ap.add_argument("--limits", choices=tuple(LIMIT_SETS), default="bench",
                     help="bench: 0.9 V_max, 0.9 I_max, 1200 deg/s^2, 20000 deg/s^3 (default); default: the CLI's "
-                         "(0.9 V_max, 0.9 I_max only: every min-time request current-limited)")
+                         "(0.9 V_max, 0.9 I_max only: every min-time request current-limited); jerk: the CLI's and "
+                         "20000 deg/s^3 (current-limited above ~120 deg/s)")
+    ap.add_argument("--start", choices=("rest", "random"), default="rest",
+                    help="rest (default): every request from rest; random: from a rate uniform in +-300 deg/s")
     ap.add_argument("--compile", choices=MODES, default="wait",
                     help="RATETABLE_OCP_COMPILE for this run (default wait: the first solve of a size compiles)")
     args = ap.parse_args(argv)
     os.environ[ENV_MODE] = args.compile
     rng = np.random.default_rng(args.seed)
     plant = SymbolicPlant.from_model()
-    limits = Limits.from_plant(plant, a_max=A_MAX, j_max=J_MAX) if args.limits == "bench" else Limits.from_plant(plant)
+    limits = Limits.from_plant(plant, **LIMIT_SETS[args.limits])
     print(f"limits: {limits.as_meta()}; {os.cpu_count()} CPUs visible, load average "
           f"{', '.join(f'{x:.1f}' for x in os.getloadavg())}; compiled solvers: {cache_dir()} "
           f"({args.compile})")
     t_all = time.perf_counter()
     methods = METHODS if args.method == "both" else (args.method,)
     for kind in ("min-time", "min-jerk"):
-        reqs = requests(kind, args.n, rng)
+        reqs = requests(kind, args.n, rng, args.start)
         for method in methods:
             first, later, cold, closed = run_kind(plant, limits, kind, reqs, min(args.cold, args.n), method)
-            report(f"{kind}, {args.limits} limits", first, later, cold, closed, method)
+            report(f"{kind}, {args.limits} limits, from {args.start}", first, later, cold, closed, method)
     print(f"\ntotal {time.perf_counter() - t_all:.1f} s; load average now "
           f"{', '.join(f'{x:.1f}' for x in os.getloadavg())}")
     return 0

@@ -338,11 +338,13 @@ def closed_form_profile(plant: SymbolicPlant, limits: Limits, pieces: list[Piece
 #: and over the model's stiffness ``lambda`` at the current limit.  Where the voltage steps (the start,
 #: the stop) the current's fast transient needs ``h = min(tau_e/128, 0.05/lambda)`` (RK4's error at
 #: ``h lambda = 0.05`` ~1e-9 of a step's change); after the current arc the voltage joins continuously and
-#: ``min(tau_e/32, 0.3/lambda)`` follows the slow motion; on the current arc (angle and rate only, not stiff)
+#: ``min(tau_e/8, 1/lambda)`` follows the slow motion (the stiff mode is not excited; RK4 damps it at
+#: ``h lambda = 1``; the durations equal those of ``tau_e/32, 0.3/lambda`` to 5e-15); on the current arc
+#: (angle and rate only, not stiff)
 #: ``tau_e/8`` and 32 steps per period of the highest cogging harmonic; within :data:`HELD_FLIP_ZONE` of the
 #: largest low-speed friction scale of zero rate, steps that change the rate by a quarter of the smallest.
 FINE = (1.0 / 128, 0.05)
-SMOOTH = (1.0 / 32, 0.3)
+SMOOTH = (1.0 / 8, 1.0)
 HELD_PER_TAU, HELD_PER_COG = 1.0 / 8, 32
 HELD_FLIP_ZONE = 10.0
 #: Steps per compiled call (``mapaccum``, expanded to one SX function and compiled) of the integrations.
