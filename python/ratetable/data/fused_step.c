@@ -7,7 +7,7 @@
  *   - each sensor's per-run memory (the encoder's previous angle and sector, the tangential integral and
  *     previous reading), the previous fused rate, the sample count and time;
  *   - the laws' standard deviations by (sensor, width, key) and the fusion blocks by their key, in open-
- *     addressing hash tables that Python fills (rt_fz_put_law, rt_fz_put_block) when a step reports a miss;
+ *     addressing hash tables that Python fills (rt_fz_put_laws, rt_fz_put_block) when a step reports a miss;
  *   - the counts of stats() and the per-sample history.
  *
  * rt_fz_step computes every sensor's estimate and bin keys with the arithmetic of the Python steppers
@@ -313,13 +313,15 @@ void rt_fz_history(rt_fz *c, double *w, double *sd, int8_t *fl, int64_t cap) {
 
 void rt_fz_record(rt_fz *c, int record) { c->record = record; }
 
-/* the law's std at (sensor i, width, key); -1 on no memory */
-int rt_fz_put_law(rt_fz *c, int i, int64_t width, const int64_t *key, double sd) {
-    int64_t lk[FZ_LKW] = {i, width, key[0], key[1], key[2]};
-    int64_t j = fz_insert(&c->laws, lk);
-    if (j < 0) return -1;
-    c->laws.vals[j] = 0;
-    c->laws.dv[j] = sd;
+/* n laws' stds: lk[5 j ..] = (sensor i, width, key[3]) of law j, sd[j] its std (one call for a sample's
+ * missing laws); -1 on no memory */
+int rt_fz_put_laws(rt_fz *c, int n, const int64_t *lk, const double *sd) {
+    for (int q = 0; q < n; q++) {
+        int64_t j = fz_insert(&c->laws, lk + FZ_LKW * q);
+        if (j < 0) return -1;
+        c->laws.vals[j] = 0;
+        c->laws.dv[j] = sd[q];
+    }
     return 0;
 }
 

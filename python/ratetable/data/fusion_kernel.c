@@ -703,12 +703,35 @@ static int pm_one(int n, const rt_tab *tabs, const int8_t *magv, const double *f
     double b = lo + h * (double)(k_hi + 1 < ng - 1 ? k_hi + 1 : ng - 1);
     int64_t nf = grid_size(a, b, o->fine_spacing, fmin, 33, o->max_fine < MAXF ? o->max_fine : MAXF);
     double hf = (b - a) / (double)(nf - 1);
-    double vmax = -INFINITY;
+    /* p[j] = v1(wf[j]), sensor by sensor (the same sum in the same order at every point: bit for bit v1's;
+     * one pass over the points per sensor vectorises, where v1 point by point cannot) */
     for (int64_t j = 0; j < nf; j++) {
         wf[j] = a + hf * (double)j;
-        p[j] = v1(it, m, wf[j]);
-        vmax = p[j] > vmax ? p[j] : vmax;
+        p[j] = 0.0;
     }
+    for (int i = 0; i < m; i++) {
+        const rt_tab *t = it[i].t;
+        const double ai = it[i].a, bi = it[i].b, delta = t->delta;
+        const double *l = t->l, *d1 = t->d1, *d2 = t->d2;
+        const int64_t kmax = t->kmax;
+        if (it[i].mag) {
+            for (int64_t j = 0; j < nf; j++) {
+                double u = ai - fabs(wf[j]) * bi;
+                int64_t k = clampk(u, kmax);
+                double tt = (u - 0.5 - (double)k) * delta;
+                p[j] += l[k] + tt * (d1[k] + 0.5 * tt * d2[k]);
+            }
+        } else {
+            for (int64_t j = 0; j < nf; j++) {
+                double u = ai - wf[j] * bi;
+                int64_t k = clampk(u, kmax);
+                double tt = (u - 0.5 - (double)k) * delta;
+                p[j] += l[k] + tt * (d1[k] + 0.5 * tt * d2[k]);
+            }
+        }
+    }
+    double vmax = -INFINITY;
+    for (int64_t j = 0; j < nf; j++) vmax = p[j] > vmax ? p[j] : vmax;
     /* trapezoid rule on exp(l - max) */
     double z = 0.0, zw = 0.0;
     for (int64_t j = 0; j < nf; j++) {

@@ -207,6 +207,9 @@ class FusedRateEstimator(StreamingEstimator):
         self._steps = [(e.name, e.stepper(), {}, {}, e) for e in self._ests]
         #: The C path (:class:`ratetable.fusion.online_native.NativeSteps`), or None: the Python paths.
         self._nat = native_steps(self) if self.fast and native else None
+        if self._nat is not None:
+            # the loop's per-sample call straight into the C path's closure (no dispatch frame per sample)
+            self.update_rate = self._nat.rate
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -282,7 +285,9 @@ class FusedRateEstimator(StreamingEstimator):
     def update_rate(self, frame: Mapping[str, float]) -> float:
         """``update(frame).w`` without building the :class:`Estimate` (statuses, residuals, notes): the
         loop's call (it records only the rate).  The same rate, counts and history as :meth:`update`;
-        :attr:`last` is not set."""
+        :attr:`last` is not set.  On the C path the instance's ``update_rate`` is the C path's own per-sample
+        function (:attr:`~ratetable.fusion.online_native.NativeSteps.rate`), the same call without this method's
+        dispatch."""
         if self._nat is not None:
             return self._nat.rate(frame)
         if not self.fast:

@@ -88,8 +88,8 @@ def load_fused():
     lib.rt_fz_history.restype = None
     lib.rt_fz_record.argtypes = [p, ctypes.c_int]
     lib.rt_fz_record.restype = None
-    lib.rt_fz_put_law.argtypes = [p, ctypes.c_int, i64, p, d]
-    lib.rt_fz_put_law.restype = ctypes.c_int
+    lib.rt_fz_put_laws.argtypes = [p, ctypes.c_int, p, p]
+    lib.rt_fz_put_laws.restype = ctypes.c_int
     lib.rt_fz_put_block.argtypes = [p, ctypes.c_int, ctypes.c_int, ctypes.c_int, p, p, p, p, p, p, p, p, i64, p]
     lib.rt_fz_put_block.restype = i64
     lib.rt_fz_commit.argtypes = [p, d, ctypes.c_int, p]
@@ -196,6 +196,13 @@ class NativeSteps:
         self._step = functools.partial(lib.rt_fz_step, self.ctx, self._vals, self._out, self._info)
         self._blocks: dict = {}  # slot -> (Python key, block): keeps the block's kernel tables alive
         self._hist_alloc(_HIST0)
+        # the laws registered in C, (sensor index, width, Python key), and the buffers of one rt_fz_put_laws
+        self._reg: set = set()
+        self._lk = (ctypes.c_int64 * (5 * 2 * FZ_MAXS))()
+        self._lsd = (ctypes.c_double * (2 * FZ_MAXS))()
+        #: ``update_rate``: the fused rate of the sample in ``frame`` (held when the block gives none); a
+        #: closure over the buffers and the C call (the estimator's ``update_rate`` is this function itself)
+        self.rate = self._rate_fn()
 
     def __del__(self):
         ctx = getattr(self, "ctx", None)
@@ -248,13 +255,28 @@ class NativeSteps:
         for e in self.est._ests:
             e._read(frame, e.channel)  # raises the error naming the channel
 
-    def rate(self, frame) -> float:
-        """``update_rate``: the fused rate of the sample in ``frame`` (held when the block gives none)."""
-        self._load(frame)
-        r = self._step()
-        if r:
-            return self._resolve(r, frame)[0]
-        return self._out[0]
+    def _rate_fn(self):
+        """The per-sample call of :attr:`rate`: :meth:`_load`, the step and :meth:`_resolve` inline (one Python
+        frame per sample: the loop's whole Python cost of the estimate)."""
+        get, vals, step, out, resolve, missing = self._get, self._vals, self._step, self._out, self._resolve, \
+            self._missing
+
+        def rate(frame) -> float:
+            try:
+                v = get(frame)
+            except KeyError:
+                missing(frame)
+                raise
+            try:
+                vals[:] = v
+            except TypeError:
+                vals[:] = [float(x) for x in v]
+            r = step()
+            if r:
+                return resolve(r, frame)[0]
+            return out[0]
+
+        return rate
 
     def _resolve(self, r: int, frame) -> tuple:
         """Act on a step that returned ``r`` until the sample is done; ``(w, raw)``: the committed rate and,
@@ -296,14 +318,24 @@ class NativeSteps:
         return [obs[info[3 + FZ_MAXS + j]] for j in range(info[1])]
 
     def _put_laws(self) -> None:
-        est, put, ctx = self.est, self.lib.rt_fz_put_law, self.ctx
+        """Register the pending sample's laws that C does not hold yet (fine and coarse), in one call.  Every
+        law goes through the estimator's ``_law`` once (its count in ``stats()["laws"]``, as the Python path)."""
+        est, reg, kinds, lk, lsd = self.est, self._reg, self.kinds, self._lk, self._lsd
+        new = []
         for i, key in self._obs():
             e = est._ests[i]
-            ck = e.coarse_key(key)
-            for k, width in ((key, 1), (ck, COARSE)):
-                sd = est._law(e.name, k, width)[1]
-                if put(ctx, i, width, (ctypes.c_int64 * 3)(*_key_c(self.kinds[i], k)), sd):
-                    raise FusionError("fused step: out of memory registering a law")
+            for k, width in ((key, 1), (e.coarse_key(key), COARSE)):
+                rk = (i, width, k)
+                if rk in reg:
+                    continue
+                q = len(new)
+                lk[5 * q:5 * q + 5] = (i, width, *_key_c(kinds[i], k))
+                lsd[q] = est._law(e.name, k, width)[1]
+                new.append(rk)
+        if new:
+            if self.lib.rt_fz_put_laws(self.ctx, len(new), lk, lsd):
+                raise FusionError("fused step: out of memory registering a law")
+            reg.update(new)
 
     def _put_block(self) -> None:
         est = self.est
