@@ -96,6 +96,10 @@ def load_fused():
     lib.rt_fz_commit.restype = d
     lib.rt_fz_step.argtypes = [p, p, p, p]
     lib.rt_fz_step.restype = ctypes.c_int
+    # the per-sample call without argument conversion: its four pointers are made once, as c_void_p, by each
+    # NativeSteps (argtypes' from_param per argument and call was ~1 us of a ~6 us call on the loaded machine)
+    lib.rt_fz_step_raw = lib._FuncPtr(("rt_fz_step", lib))
+    lib.rt_fz_step_raw.restype = ctypes.c_int
     lib.rt_fz_skip.argtypes = [p, d]
     lib.rt_fz_skip.restype = ctypes.c_int
     lib.rt_fz_counts.argtypes = [p, p, p]
@@ -193,7 +197,8 @@ class NativeSteps:
         self._used = (ctypes.c_int8 * FZ_MAXS)()
         self._ic = (ctypes.c_int64 * (8 + n))()
         self._dc = (ctypes.c_double * 2)()
-        self._step = functools.partial(lib.rt_fz_step, self.ctx, self._vals, self._out, self._info)
+        vp = lambda a: ctypes.c_void_p(ctypes.addressof(a))  # noqa: E731
+        self._step = functools.partial(lib.rt_fz_step_raw, self.ctx, vp(self._vals), vp(self._out), vp(self._info))
         self._blocks: dict = {}  # slot -> (Python key, block): keeps the block's kernel tables alive
         self._hist_alloc(_HIST0)
         # the laws registered in C, (sensor index, width, Python key), and the buffers of one rt_fz_put_laws
