@@ -15,13 +15,32 @@ wrappers' own cost, ~0.2 us a call, is in the figures):
 * ``loop``: the rest of the runner's period (the frame dict, bookkeeping).
 
 ``--cprofile`` adds the top entries of a cProfile of one fused run (ML,
-real sensors).  Run: ``python bench/estimator_stage.py [--seconds 5] [--cprofile]``.
+real sensors).
+
+``--isolated`` times the estimator alone on one loop run's frames (ML and PM,
+ideal and real sensors; thread CPU time, best of ``--repeat``, so less
+sensitive to other jobs than the loop's wall time), per sample:
+
+* ``update_rate``: the loop's call over the run's frames (dicts as the loop
+  passes them), by a *fresh* estimator (what each run pays: its C tables
+  fill on misses, the laws and blocks themselves shared by the process) and
+  by the same estimator after ``reset`` (*warm*: no misses); the rates are
+  checked equal to the loop's ``w_est`` (bit for bit);
+* ``C step``: the native path's ``rt_fz_step`` over all the samples in one C
+  call (``rt_fz_run``): the step without the Python and ctypes around it;
+* ``solve``: the block's compiled solve alone (``rt_ml_solve`` /
+  ``rt_pm_solve`` over each block's samples, with the fast gate's brackets),
+  checked equal to the step's rates.
+
+Run: ``python bench/estimator_stage.py [--seconds 5] [--cprofile] [--isolated [--repeat 5]]``.
 """
 
 from __future__ import annotations
 
 import argparse
 import cProfile
+import math
+import os
 import pstats
 import time
 
@@ -104,12 +123,104 @@ def run(fmu, method, real, seconds, timed=True, fast=None):
     return wall / n * 1e6, per
 
 
+def isolated(fmu, method, real, seconds, repeat):
+    """The estimator alone on one loop run's frames: per-sample thread CPU time [us] of ``update_rate``
+    (fresh and warm estimator), of the C step alone and of the solve alone (module docstring)."""
+    import ctypes
+
+    import numpy as np
+
+    from ratetable.fusion._native import gate_fast
+    from ratetable.fusion.online import FusedRateEstimator
+    from ratetable.fusion.online_native import FZ_MAXS
+
+    suite = SensorSuite(T0=DT)
+    est = FusedRateEstimator(suite, method=method)
+    ref = SegmentSchedule([Segment("ramp", 1.0, 1.0 * DEG), Segment("hold", seconds, 1.0 * DEG)])
+    with FmuTable(Plant(fmu, solver="rk4", backend="c"), noise=SensorNoise(suite, seed=1) if real else None) as table:
+        ctrl = PIRateController(ref, DT, kp=CONTROLLER["kp"], ki=CONTROLLER["ki"], v_limit=CONTROLLER["v_limit"],
+                                t_track=CONTROLLER["t_track"], feedback="w_est")
+        rec = LoopRunner(table, ctrl, rate=1 / DT, estimator=est).run(seconds)
+    w_loop = rec["w_est"]
+    names = [c for c in rec.columns if c not in ("w_ref", "v_cmd", "w_est", "phi_est")]
+    rows = np.column_stack([rec[c] for c in names])
+    frames = [dict(zip(names, r)) for r in rows.tolist()]
+    n = len(frames)
+    clock = time.thread_time
+    out = {"fresh": math.inf, "warm": math.inf, "C step": math.inf, "solve": math.inf}
+    for _ in range(repeat):
+        e = FusedRateEstimator(SensorSuite(T0=DT), method=method)
+        for kind in ("fresh", "warm"):
+            e.reset()
+            u = e.update_rate
+            t0 = clock()
+            w = [u(f) for f in frames]
+            out[kind] = min(out[kind], (clock() - t0) / n * 1e6)
+            if not np.array_equal(np.array(w), w_loop):
+                raise RuntimeError(f"{method}: update_rate over the frames is not the loop's w_est")
+    nat = e._nat
+    if nat is None:
+        raise RuntimeError("the estimator has no C path (native steps)")
+    x = np.ascontiguousarray(rows[:, [names.index(c) for c in nat.channels]])
+    wc = np.empty(n)
+    for _ in range(repeat):
+        e.reset()
+        t0 = clock()
+        done = nat.lib.rt_fz_run(nat.ctx, n, x.shape[1], x.ctypes.data, ctypes.addressof(nat._out),
+                                 ctypes.addressof(nat._info), wc.ctypes.data)
+        out["C step"] = min(out["C step"], (clock() - t0) / n * 1e6)
+        if done != n or not np.array_equal(wc, w_loop):
+            raise RuntimeError(f"{method}: the C step alone stopped at sample {done} of {n} or differs")
+    # the solve alone: each sample's block, readings and scales from one pass of steps, then the block's batch
+    e.reset()
+    samples = {}
+    for i, r in enumerate(x.tolist()):
+        nat._vals[:] = r
+        if nat._step():
+            raise RuntimeError("a miss or slow sample on a warm estimator")
+        nk, o = nat._info[1], nat._out
+        samples.setdefault(nat._info[2], []).append((i, o[8:8 + nk], o[8 + FZ_MAXS:8 + FZ_MAXS + nk]))
+    best = 0.0
+    for slot, ss in samples.items():
+        blk = nat._blocks[slot][1]
+        y, s = np.array([q[1] for q in ss]), np.array([q[2] for q in ss])
+        valid = np.ones(y.shape, bool)
+        ok, lo, hi = gate_fast(y, s, valid, blk._a, blk._b, blk._mag)
+        t = math.inf
+        for _ in range(repeat):
+            t0 = clock()
+            res = blk._kernel.batch(y, s, valid, lo, hi)
+            t = min(t, clock() - t0)
+        if not (ok.all() and np.array_equal(res[0], w_loop[[q[0] for q in ss]])):
+            raise RuntimeError(f"{method}: the solve alone differs from the step's")
+        best += t
+    out["solve"] = best / n * 1e6
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=5.0, help="table time per run [s]")
     ap.add_argument("--cprofile", action="store_true", help="cProfile one fused run (ML, real sensors)")
+    ap.add_argument("--isolated", action="store_true",
+                    help="only the estimator alone on a run's frames: update_rate, the C step, the solve (CPU time)")
+    ap.add_argument("--repeat", type=int, default=5, help="--isolated: best of N")
     args = ap.parse_args(argv)
     fmu = ensure_fmu()
+    if args.isolated:
+        print(f"load average before: {os.getloadavg()[:3]}")
+        print(f"per sample, thread CPU time, best of {args.repeat} [us]:")
+        print(f"{'variant':<12} {'fresh':>8} {'warm':>8} {'C step':>8} {'solve':>8}   (update_rate fresh / warm)")
+        for method in ("ml", "pm"):
+            for real in (False, True):
+                r = isolated(fmu, method, real, args.seconds, args.repeat)
+                label = f"{method} {'real' if real else 'ideal'}"
+                print(f"{label:<12} {r['fresh']:8.2f} {r['warm']:8.2f} {r['C step']:8.2f} {r['solve']:8.2f}")
+                figure(f"estimator alone: {label}, update_rate per sample (fresh estimator, thread CPU)",
+                       round(r["fresh"], 2), "us",
+                       note=f"warm {r['warm']:.2f}, C step {r['C step']:.2f}, solve {r['solve']:.2f} us")
+        print(f"load average after: {os.getloadavg()[:3]}")
+        return 0
     run(fmu, "ml", True, 1.0)  # warm-up: compiles, caches
     with open("/proc/loadavg") as f:
         print(f"load average before: {f.read().split()[:3]}")

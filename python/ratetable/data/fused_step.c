@@ -517,6 +517,17 @@ int rt_fz_step(rt_fz *c, const double *v, double *out, int64_t *info) {
     return FZ_DONE;
 }
 
+/* N samples in one call, rows (N, nv) row-major as rt_fz_step's v: the step without any Python around it (the
+ * benchmark of the C step alone, bench/estimator_stage.py --isolated).  w[r]: sample r's rate.  Returns the
+ * number of samples done; it stops at the first one that is not (a miss, a slow sample: still pending). */
+int64_t rt_fz_run(rt_fz *c, int64_t N, int nv, const double *rows, double *out, int64_t *info, double *w) {
+    for (int64_t r = 0; r < N; r++) {
+        if (rt_fz_step(c, rows + r * nv, out, info)) return r;
+        w[r] = out[0];
+    }
+    return N;
+}
+
 /* a lost frame at time t: each sensor advances past it (encoder: no difference next; tangential: the
  * previous acceleration held), the fused estimate is held.  Returns FZ_BAD_TIME when t is not one period on. */
 int rt_fz_skip(rt_fz *c, double t) {

@@ -100,6 +100,8 @@ def load_fused():
     # NativeSteps (argtypes' from_param per argument and call was ~1 us of a ~6 us call on the loaded machine)
     lib.rt_fz_step_raw = lib._FuncPtr(("rt_fz_step", lib))
     lib.rt_fz_step_raw.restype = ctypes.c_int
+    lib.rt_fz_run.argtypes = [p, i64, ctypes.c_int, p, p, p, p]
+    lib.rt_fz_run.restype = i64
     lib.rt_fz_skip.argtypes = [p, d]
     lib.rt_fz_skip.restype = ctypes.c_int
     lib.rt_fz_counts.argtypes = [p, p, p]
