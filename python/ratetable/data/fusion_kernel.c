@@ -703,8 +703,9 @@ static int pm_one(int n, const rt_tab *tabs, const int8_t *magv, const double *f
     double b = lo + h * (double)(k_hi + 1 < ng - 1 ? k_hi + 1 : ng - 1);
     int64_t nf = grid_size(a, b, o->fine_spacing, fmin, 33, o->max_fine < MAXF ? o->max_fine : MAXF);
     double hf = (b - a) / (double)(nf - 1);
-    /* p[j] = v1(wf[j]), sensor by sensor (the same sum in the same order at every point: bit for bit v1's;
-     * one pass over the points per sensor vectorises, where v1 point by point cannot) */
+    /* p[j] = v1(wf[j]), sensor by sensor (the same sum in the same order at every point: bit for bit v1's),
+     * one loop per table over the points without v1's call and item look-ups per point (GCC 12 does not
+     * vectorise it either way: it would take gathers) */
     for (int64_t j = 0; j < nf; j++) {
         wf[j] = a + hf * (double)j;
         p[j] = 0.0;

@@ -97,7 +97,7 @@ def load_fused():
     lib.rt_fz_step.argtypes = [p, p, p, p]
     lib.rt_fz_step.restype = ctypes.c_int
     # the per-sample call without argument conversion: its four pointers are made once, as c_void_p, by each
-    # NativeSteps (argtypes' from_param per argument and call was ~1 us of a ~6 us call on the loaded machine)
+    # NativeSteps (with argtypes the ctypes call around the step took ~5.0k instructions, without ~2.5k)
     lib.rt_fz_step_raw = lib._FuncPtr(("rt_fz_step", lib))
     lib.rt_fz_step_raw.restype = ctypes.c_int
     lib.rt_fz_run.argtypes = [p, i64, ctypes.c_int, p, p, p, p]
