@@ -120,8 +120,8 @@ class ProfileResult:
     solve_time : float
         Total IPOPT wall time [s]; iterations: total IPOPT iterations.
     bounds : (float, float | None) or None
-        Minimum time only: hand lower bound and feasible S-curve time [s] (None for the bang-bang
-        closed form, which needs no S-curve).
+        Minimum time only: hand lower bound and feasible S-curve time [s] (None for the current-limited
+        closed forms, bang-bang and jerk-limited, which need no S-curve).
     ocp : list of OcpResult
     """
 
