@@ -594,6 +594,14 @@ def _panels(grades, rows):
     return fig, axes, cells
 
 
+def _legend(fig) -> None:
+    """The legend on the first panel that has curves (a study cut short by Ctrl-C may leave the first empty)."""
+    for ax in fig.axes:
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7)
+            return
+
+
 def _plot_allan(arows, grades, path) -> None:
     from ratetable._plotting import save_figure
 
@@ -606,7 +614,7 @@ def _plot_allan(arows, grades, path) -> None:
                 ax.loglog(*zip(*pts), marker=".", label=name, ls="--" if name == "bias_true" else "-")
         ax.set_xlabel("tau [s]")
         ax.set_ylabel("Allan dev. of rate error [deg/h]")
-    axes[0][0].legend(fontsize=7)
+    _legend(fig)
     save_figure(fig, path)
 
 
@@ -629,5 +637,5 @@ def _plot(rows, grades, path) -> None:
             ax.loglog(*zip(*bd), "k--", label="bound")
         ax.set_xlabel("averaging angle [deg]")
         ax.set_ylabel("RMS error of mean rate [%]\n(dotted: table's true rate)")
-    axes[0][0].legend(fontsize=7)
+    _legend(fig)
     save_figure(fig, path)
