@@ -67,7 +67,7 @@ from ratetable.profiles.limits import LIMIT_NAMES, Limits, current_limited_accel
 from ratetable.profiles.limits import peaks as limit_peaks
 from ratetable.profiles.profile import Profile, integrate_rate
 from ratetable.profiles.refine import flip_density, graded_times, jerk_tolerance
-from ratetable.profiles.symbolic import SymbolicPlant, _state_jacobian
+from ratetable.profiles.symbolic import SymbolicPlant
 
 __all__ = ["ClosedForm", "NODES_PER_TAU", "CORNER_GAP", "scurve_pieces", "quintic_pieces", "plateau_pieces",
            "bang_bang_pieces", "jerk_limited_pieces", "Flown", "motion_nodes", "closed_form_profile"]
