@@ -283,7 +283,7 @@ def test_jerk_limited_min_time_where_the_current_binds(plant, P, w0, w1, replay)
     """A jerk limit (20000 deg/s^3) and no acceleration limit: the jerk limit up to the current limit, the
     current held (then the voltage limit), the jerk limit down.  Not a theorem: the OCP of the same request
     is the reference (its limits at nodes and substeps, its voltage linear between nodes): it must not be
-    faster, and within half an interval (measured 0.09-0.10 h here, 0.09-0.44 h on eight requests at two
+    faster, and within half an interval (measured 0.09-0.10 h here, 0.09-0.44 h on six requests at two
     jerk limits).  The hand equations: the current at its limit on the arc; the FMU flies ``v_ff``."""
     lim = Limits.from_plant(plant, j_max=20000 * DEG)
     res = min_time(plant, w0, w1, lim, warm=False)
