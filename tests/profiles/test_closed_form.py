@@ -228,7 +228,7 @@ def test_bang_bang_min_time_is_below_the_ocp_within_one_interval(plant, P, defau
     References: the hand equations (every node is at the voltage limit or holds the current at its limit,
     and the switch from ``+v_max`` to ``-v_max`` happens once), the hand lower bound, and the OCP of the
     same request, whose voltage is linear between its nodes so it cannot switch within less than an
-    interval ``h``: it must be slower, by less than ``h/2`` (measured 0.004-0.13 ``h`` on eight requests).
+    interval ``h``: it must be slower, by less than ``h/2`` (measured 0.004-0.19 ``h`` on twelve requests).
     """
     lim = default_limits
     res = min_time(plant, w0, w1, lim, phi0=phi0, warm=False)

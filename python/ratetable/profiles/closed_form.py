@@ -31,7 +31,7 @@ constraints on the *motion* are the limits.  Two of the kinds then have a known 
 Then no OCP is solved: the motion is evaluated in closed form on nodes that resolve what a
 ``v_ff`` linear between nodes must carry, and ``v_ff`` is the real model's inverse dynamics
 there, as for a dwell or a sinusoid.  The OCP's own solution differs from these by its
-discretisation (its minimum time is 4e-5-1.3e-4 longer than the S-curve's, measured, and 0.004-0.13
+discretisation (its minimum time is 4e-5-1.3e-4 longer than the S-curve's, measured, and 0.004-0.19
 of an interval longer than the bang-bang's, whose voltage it can only ramp over an interval), and it
 takes 0.3-2 s; this path takes milliseconds (the bang-bang about 0.1 s).  When the closed form breaks a
 limit (a current-limited change under a jerk limit, a quintic above the current limit, ...), the caller
