@@ -23,6 +23,7 @@ from ratetable.profiles import Limits, dwell, min_jerk, min_time, sine
 from ratetable.profiles.closed_form import (BANG_BANG, CORNER_GAP, JERK_LIMITED, plateau_pieces, quintic_pieces,
                                            scurve_pieces)
 from ratetable.profiles.inverse import steady_state
+from ratetable.profiles.least_snap import LEAST_SNAP, least_snap_pieces
 from ratetable.profiles.kinematics import quintic_to, scurve, smoothstep
 from ratetable.units import DEG
 
@@ -189,12 +190,28 @@ def test_an_acceleration_limited_min_jerk_is_the_plateau_and_the_ocp_agrees(plan
     assert np.sum(np.diff(o.j) ** 2 / np.diff(o.t)) >= 0.99 * 38.4 * A_MAX**2 / tau**3
 
 
-def test_a_closed_form_beyond_a_limit_goes_to_the_ocp(plant):
-    """The same request with a jerk limit of 9000 deg/s^3: the plateau needs 11380 deg/s^3, so the OCP."""
+def test_a_plateau_beyond_the_jerk_limit_is_the_least_snap_motion_near_the_ocp(plant):
+    """The same request with a jerk limit of 9000 deg/s^3: the plateau needs 11380 deg/s^3, so neither closed
+    form applies; the least-snap QPs (profiles/least_snap.py) hold the jerk limit at their check points.
+    Reference: the OCP of the same request (nodes 0.67 ms apart).  The least-snap motion's snap is constant
+    over 3.1 ms knots (128), so it cannot turn into the jerk-limited arcs as sharply: its cost is above the
+    OCP's, by 0.37 % measured (0.67 % at 4 ms, 0.13 % at 2 ms, 0 at 1 ms at 28x the time); allowed 1 %."""
     tight = Limits.from_plant(plant, a_max=A_MAX, j_max=9000 * DEG)
-    res = min_jerk(plant, 0.0, 300 * DEG, 0.4, tight)
-    assert res.profile.meta["method"] == "OCP" and res.ocp[-1].success
-    assert res.peaks["jerk"] <= tight.j_max * (1 + 1e-6)
+    w1, T = 300 * DEG, 0.4
+    res = min_jerk(plant, 0.0, w1, T, tight)
+    assert res.profile.meta["method"] == LEAST_SNAP and not res.ocp
+    for name in ("jerk", "acceleration", "current", "voltage"):
+        assert res.peaks[name] <= tight.value(name) * (1 + 1e-6), name
+    assert res.peaks["jerk"] == pytest.approx(tight.j_max, rel=1e-4)  # pressed on
+    ocp = min_jerk(plant, 0.0, w1, T, tight, warm=False, method="ocp")
+    assert ocp.profile.meta["method"] == "OCP" and ocp.ocp[-1].success
+    tq = np.linspace(0.0, T, 801)
+    assert np.max(np.abs(res.profile(tq).w_ref - ocp.profile(tq).w_ref)) < 1e-3 * w1
+    o = ocp.ocp[-1]
+    c_ocp = np.sum(np.diff(o.j) ** 2 / np.diff(o.t))
+    # the least-snap motion's own cost (its spline: the profile's nodes only sample it)
+    c_ls = least_snap_pieces(plant, tight, (0.0, 0.0, 0.0, 0.0), (w1, 0.0, 0.0), T)[0].cost()
+    assert 0.99 * c_ocp <= c_ls <= 1.01 * c_ocp, c_ls / c_ocp - 1
 
 
 def test_dwell_and_sine_ramps_take_the_closed_form(plant, lim):

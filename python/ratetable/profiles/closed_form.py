@@ -61,7 +61,7 @@ import casadi as ca
 import numpy as np
 
 from ratetable.profiles.flip import LOW_SPEED_SCALES
-from ratetable.profiles.inverse import inverse_dynamics, mapped
+from ratetable.profiles.inverse import inverse_current, inverse_dynamics, mapped
 from ratetable.profiles.kinematics import _phases
 from ratetable.profiles.limits import LIMIT_NAMES, Limits, current_limited_acceleration, violations
 from ratetable.profiles.limits import peaks as limit_peaks
@@ -70,7 +70,7 @@ from ratetable.profiles.refine import flip_density, graded_times, jerk_tolerance
 from ratetable.profiles.symbolic import SymbolicPlant
 
 __all__ = ["ClosedForm", "NODES_PER_TAU", "CORNER_GAP", "scurve_pieces", "quintic_pieces", "plateau_pieces",
-           "bang_bang_pieces", "jerk_limited_pieces", "Flown", "motion_nodes", "closed_form_profile"]
+           "bang_bang_pieces", "jerk_limited_pieces", "Flown", "motion_nodes", "pieces_at", "closed_form_profile"]
 
 #: Base node density: nodes per electrical time constant L/R.
 NODES_PER_TAU = 2.0
@@ -209,6 +209,17 @@ def plateau_pieces(w0: float, w1: float, T: float, a_max: float, phi0: float = 0
     return pieces
 
 
+def pieces_at(pieces: list, t) -> list[np.ndarray]:
+    """``[phi, w, a, j]`` of a motion made of ``pieces`` at times ``t`` (a time on a join: the later piece)."""
+    t = np.asarray(t, float)
+    out = [np.empty(t.shape) for _ in range(4)]
+    for pc in pieces:
+        sel = (t >= pc.t0) & (t <= pc.t1)
+        for q, v in enumerate(pc.at(t[sel])):
+            out[q][sel] = v
+    return out
+
+
 def motion_nodes(plant: SymbolicPlant, limits: Limits, pieces: list[Piece]) -> list[np.ndarray]:
     """Node times per piece (ends included) that resolve the base spacing, the cogging and the flip (module)."""
     tau_e = plant.param("L") / plant.param("R")
@@ -238,9 +249,12 @@ def motion_nodes(plant: SymbolicPlant, limits: Limits, pieces: list[Piece]) -> l
     return out
 
 
-def _voltage_resolved(plant: SymbolicPlant, limits: Limits, pieces: list, grids: list[np.ndarray]) -> list[np.ndarray]:
+def _voltage_resolved(plant: SymbolicPlant, limits: Limits, pieces: list,
+                      grids: list[np.ndarray]) -> list[np.ndarray] | None:
     """``grids`` with midpoints added (in rounds, per piece) wherever the linear ``v_ff`` between two nodes
-    misses the model's inverse voltage at the midpoint by more than :data:`V_TOL` ``v_max``.
+    misses the model's inverse voltage at the midpoint by more than :data:`V_TOL` ``v_max``; None when a
+    limit is broken at the nodes already (the motion is refused then anyway: a failing quintic's voltage,
+    beyond the amplifier over much of the motion, took 8 rounds of halving and 1-2 s, measured).
 
     Near the current limit the amplifier's fold-back (``R_lim`` times the current's excess over its smooth
     limit) bends the voltage a motion needs: on the jerk-limited rise to the current limit, 0.5 ms nodes
@@ -250,7 +264,13 @@ def _voltage_resolved(plant: SymbolicPlant, limits: Limits, pieces: list, grids:
     grids = [np.asarray(g, float) for g in grids]
     v_nodes = []
     for pc, g in zip(pieces, grids):
-        v_nodes.append(inverse_dynamics(plant, *pc.at(g)).v)
+        phi, w, a, j = pc.at(g)
+        if not np.all(np.abs(inverse_current(plant, phi, w, a)) <= limits.i_max * (1 + LIMIT_RTOL)):
+            return None  # the current first: one call, where the voltage's Newton iterations take 40
+        inv = inverse_dynamics(plant, phi, w, a, j)
+        if not np.all(inv.ok) or violations(limit_peaks(inv.i, inv.v, a, j, w), limits, LIMIT_RTOL):
+            return None  # broken at the nodes already: no refinement can mend it
+        v_nodes.append(inv.v)
     active = [np.arange(g.size - 1) for g in grids]
     for _ in range(V_ROUNDS):
         mids = [0.5 * (g[k] + g[k + 1]) for g, k in zip(grids, active)]
@@ -289,6 +309,8 @@ def closed_form_profile(plant: SymbolicPlant, limits: Limits, pieces: list[Piece
     family over the nodes and the midpoints next to a node near the current or voltage limit.
     """
     grids = _voltage_resolved(plant, limits, pieces, motion_nodes(plant, limits, pieces))
+    if grids is None:
+        return None
     # at each interior corner two nodes a gap apart: the first with this piece's jerk, the second with the
     # next one's.  Kinematic pieces: the second is the corner itself.  Flown pieces (the bang-bang voltage,
     # steps of 2 v_max): the pair is centred on the corner, so the linear v_ff between them keeps the step's
@@ -314,11 +336,7 @@ def closed_form_profile(plant: SymbolicPlant, limits: Limits, pieces: list[Piece
     close = (np.abs(inv.i) > NEAR_LIMIT * limits.i_max) | (np.abs(inv.v) > NEAR_LIMIT * limits.v_max)
     if close.any():
         tm = 0.5 * (t[1:] + t[:-1])[close[1:] | close[:-1]]
-        mp = [np.empty(tm.size) for _ in range(4)]
-        for pc in pieces:
-            sel = (tm >= pc.t0) & (tm <= pc.t1)
-            for q, v in enumerate(pc.at(tm[sel])):
-                mp[q][sel] = v
+        mp = pieces_at(pieces, tm)
         inv_m = inverse_dynamics(plant, *mp)
         if not np.all(inv_m.ok):
             return None

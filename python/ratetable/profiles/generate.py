@@ -52,6 +52,7 @@ from ratetable.errors import ConfigError
 from ratetable.profiles import closed_form as cf
 from ratetable.profiles.errors import InfeasibleProfileError, ProfileSolverError
 from ratetable.profiles.inverse import inverse_dynamics
+from ratetable.profiles.least_snap import LEAST_SNAP, least_snap_pieces
 from ratetable.profiles.kinematics import Trajectory, quintic_from, quintic_to, scurve, scurve_time, smoothstep
 from ratetable.profiles.limits import (LIMIT_NAMES, Limits, check_rate_holdable, current_limited_acceleration,
                                        time_lower_bound, violations)
@@ -484,7 +485,8 @@ def _min_jerk_ocp(plant, limits, x0, j0, term, T, N, what, warm, key, guess_tr, 
 
     With ``method`` ``'auto'`` and no ``N``, the quintic through the end values when it meets every limit,
     or (rest to rest) the optimum at the acceleration limit (:func:`~ratetable.profiles.closed_form.plateau_pieces`)
-    when that meets every other limit (:mod:`ratetable.profiles.closed_form`; ``result`` is then a
+    when that meets every other limit (:mod:`ratetable.profiles.closed_form`), or else the least-snap motion of
+    :mod:`ratetable.profiles.least_snap` when it meets every limit along its motion (``result`` is then a
     :class:`~ratetable.profiles.closed_form.ClosedForm`, no solves, ``n_sub`` 0); else the OCP.
     """
     if method == "auto" and N is None:
@@ -500,6 +502,12 @@ def _min_jerk_ocp(plant, limits, x0, j0, term, T, N, what, warm, key, guess_tr, 
             if plateau is not None:
                 got = cf.closed_form_profile(plant, limits, plateau,
                                              "closed form: quintic rises to the acceleration limit")
+        if got is None:
+            # a limit that depends on the state (the current's, the voltage's): the least-snap QPs
+            pieces = least_snap_pieces(plant, limits, (float(x0[0]), float(x0[1]), a0, float(j0)),
+                                       tuple(map(float, term)), float(T))
+            if pieces is not None:
+                got = cf.closed_form_profile(plant, limits, pieces, LEAST_SNAP)
         if got is not None:
             shape, prof, peaks = got
             return shape, [], 0, None, prof, peaks
@@ -544,7 +552,9 @@ def min_jerk(plant: SymbolicPlant, w0: float, w1: float, T: float, limits: Limit
     :class:`InfeasibleProfileError` naming the limits that set the bound.  ``method`` ``'auto'`` (default)
     returns the quintic through the end values when it meets every limit along its motion (it is then
     the optimum, :mod:`ratetable.profiles.closed_form`), or, when only the acceleration limit stops it, the
-    optimum at that limit if it meets every other; else it solves the OCP; ``'ocp'`` always solves it.
+    optimum at that limit if it meets every other; or else (a limit that depends on the state binds: the
+    current's, the voltage's) the least-snap motion by a few QPs (:mod:`ratetable.profiles.least_snap`) when it
+    meets every limit along its motion; else it solves the OCP; ``'ocp'`` always solves it.
     """
     _check_method(method)
     limits = limits or Limits.from_plant(plant)
