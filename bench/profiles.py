@@ -33,7 +33,7 @@ import time
 
 import numpy as np
 
-from ratetable.profiles import Limits, SymbolicPlant, min_jerk, min_time
+from ratetable.profiles import InfeasibleProfileError, Limits, SymbolicPlant, min_jerk, min_time
 from ratetable.profiles.generate import METHODS
 from ratetable.profiles.ocp_cache import ENV_MODE, MODES, cache_dir
 from ratetable.units import DEG
@@ -65,9 +65,16 @@ def run_kind(plant, limits, kind, reqs, n_cold, method):
     first, later = [], []
     sizes = set()
     closed = 0
+    feasible = []
     for req in reqs:
         t0 = time.perf_counter()
-        res = solve(plant, limits, kind, req, method=method)
+        try:
+            res = solve(plant, limits, kind, req, method=method)
+        except InfeasibleProfileError:
+            # refused by the lower bound before any solve (from random starts under the bench's acceleration
+            # limit, a change of up to 600 deg/s in 0.4-0.6 s may be faster than any motion can be)
+            continue
+        feasible.append(req)
         wall = time.perf_counter() - t0
         if res.ocp:
             size = (int(res.profile.meta["N"]), int(res.profile.meta["n_sub"]))
@@ -81,8 +88,10 @@ def run_kind(plant, limits, kind, reqs, n_cold, method):
             sizes.add(size)
             first.append((size, *row, src))
     # baseline: the last requests again, cold (problem built, no warm start), against their warm times
+    print(f"\n{kind}: {len(reqs) - len(feasible)} of {len(reqs)} requests refused as infeasible (the lower bound)"
+          if len(feasible) < len(reqs) else "")
     cold = []
-    for req in reqs[-n_cold:]:
+    for req in feasible[-n_cold:]:
         t0 = time.perf_counter()
         res = solve(plant, limits, kind, req, warm=False, method=method)
         cold.append((time.perf_counter() - t0, res.solve_time, res.iterations))

@@ -330,3 +330,36 @@ def test_jerk_limited_min_time_where_the_current_binds(plant, P, w0, w1, replay)
     # nodes were added)
     assert np.max(np.abs(rp.x[1] - prof.w_ref)) < 1e-5 * abs(w1 - w0), np.max(np.abs(rp.x[1] - prof.w_ref))
     assert np.max(np.abs(rp.x[2])) <= lim.i_max * (1 + 1e-4)
+
+
+@pytest.mark.parametrize("w0, w1", [(-93.41 * DEG, -225.23 * DEG), (75.9 * DEG, 209.56 * DEG)])
+def test_a_jerk_limited_rise_that_meets_the_voltage_limit_first(plant, w0, w1, replay):
+    """From a rate away from rest under 20000 deg/s^3, the back-EMF and the amplifier's fold-back leave the
+    rise less voltage: it reaches ``v_max`` before (or as) the current reaches ``i_max``.  Found by the bench
+    from random starts: the first raised ValueError in the root finder (a held arc whose event held at its
+    first point), the second broke the voltage limit (43.44 V) and went to the OCP.  Now the rise ends at the
+    voltage limit, ``v = v_max`` until the current reaches its limit, and on as before.  The OCP of the same
+    request: not faster, within half an interval (measured 0.10 and 0.10 h); the FMU flies ``v_ff``."""
+    lim = Limits.from_plant(plant, j_max=20000 * DEG)
+    res = min_time(plant, w0, w1, lim, warm=False)
+    prof = res.profile
+    assert prof.meta["method"] == JERK_LIMITED and not res.ocp
+    for name in ("voltage", "current", "jerk"):
+        assert res.peaks[name] <= lim.value(name) * (1 + 1e-6), name
+    assert res.peaks["voltage"] == pytest.approx(lim.v_max, rel=1e-9)
+    assert prof.w_ref[-1] == pytest.approx(w1, abs=1e-12 * abs(w1 - w0)) and abs(prof.a_ref[-1]) < 1e-9
+    ocp = min_time(plant, w0, w1, lim, warm=False, method="ocp")
+    T, T_o, N = prof.duration, ocp.profile.duration, int(ocp.profile.meta["N"])
+    assert res.bounds[0] <= T <= T_o * (1 + 1e-6) and T_o - T <= 0.5 * T_o / N, ((T_o - T) / (T_o / N))
+    x0 = [0.0, w0, float(steady_state(plant, w0, 0.0).i[0])]
+    rp = replay(prof, x0, t_eval=prof.t)
+    assert np.max(np.abs(rp.x[1] - prof.w_ref)) < 1e-5 * abs(w1 - w0), np.max(np.abs(rp.x[1] - prof.w_ref))
+    assert np.max(np.abs(rp.x[2])) <= lim.i_max * (1 + 1e-4)
+
+
+def test_the_root_in_a_step_whose_event_holds_at_its_start_is_zero():
+    from ratetable.profiles.closed_form import _root_in_step
+
+    assert _root_in_step(lambda d: 1.0 + d, 1e-3) == 0.0
+    assert _root_in_step(lambda d: d - 4e-4, 1e-3) == pytest.approx(4e-4, abs=1e-14)
+    assert _root_in_step(lambda d: -1.0, 1e-3) == 1e-3  # the step saw it, the single step not: its end

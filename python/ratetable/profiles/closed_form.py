@@ -500,9 +500,13 @@ def _fly(plant: SymbolicPlant, x, t, step, v, held_i, v_lim, watch, t_stop):
 
 def _root_in_step(g, h, dg=None) -> float:
     """The root of ``g(dt)`` on ``[0, h]`` (``g(0) <= 0 < g(h)``): Newton's method when ``dg(dt) -> (g, g')``
-    is given (kept inside the bracket), else Brent's."""
+    is given (kept inside the bracket), else Brent's.  0 when ``g(0) > 0`` already: the event held where the
+    step began (the arc's first point, which the chunks' watch does not see; e.g. a jerk-limited rise that
+    reaches the current limit where the voltage cannot hold it)."""
     from scipy.optimize import brentq
 
+    if g(0.0) > 0:
+        return 0.0
     if dg is not None:
         lo, hi, dt = 0.0, h, 0.5 * h
         for _ in range(12):
@@ -517,6 +521,8 @@ def _root_in_step(g, h, dg=None) -> float:
             if abs(new - dt) <= EVENT_XTOL:
                 return float(new)
             dt = new
+    if not g(h) > 0:
+        return h  # the chunk's step saw the event, the single step not: they differ by rounding only
     return float(brentq(g, 0.0, h, xtol=EVENT_XTOL, rtol=4 * np.finfo(float).eps))
 
 
@@ -621,8 +627,9 @@ class _Flight:
                 x_new = self.one_volt(xk, dt, V)[0]
                 x_new[2] = I
             t_new = float(tg[k - 1] + dt)
-            pieces.append(Flown(t, t_new, tg[:k], xg[:, :k], plant, None if on_arc else V,
-                                I if on_arc else None, V))
+            if t_new > t:  # an arc whose event held at its start is left out
+                pieces.append(Flown(t, t_new, tg[:k], xg[:, :k], plant, None if on_arc else V,
+                                    I if on_arc else None, V))
             t, x, on_arc = t_new, x_new, not on_arc
         return None
 
@@ -704,7 +711,8 @@ def jerk_limited_pieces(plant: SymbolicPlant, limits: Limits, x0, w1: float) -> 
 
     The structure of the bang-bang voltage with the jerk in place of the voltage: the jerk ``s J`` from rest
     until the current reaches ``s i_max`` (a polynomial :class:`Piece`, the current from the model's inverse
-    dynamics); the current held (:class:`Flown`) while the voltage holds it, ``v = s v_max`` after; from the
+    dynamics), or the voltage ``s v_max`` first (then ``v = s v_max`` until the current reaches its limit);
+    the current held (:class:`Flown`) while the voltage holds it, ``v = s v_max`` after; from the
     switching time ``t_s`` on, the jerk ``-s J`` until ``a = 0`` (a polynomial; it lands on
     ``w_s + s a_s^2 / (2 J)``, so ``t_s`` is a root in one variable).  Not a theorem here: the OCP of the
     same request is the check (tests/profiles/test_closed_form.py).
@@ -719,13 +727,15 @@ def jerk_limited_pieces(plant: SymbolicPlant, limits: Limits, x0, w1: float) -> 
     t_cap = 1.05 * fl.a_best / J
     rise = Piece(0.0, t_cap, phi0, (w0, 0.0, s * J / 2))
 
-    def current(t):
+    def excess(t):
+        # (current, voltage) beyond their limits along the rise; beyond the amplifier counts as beyond
         phi, w, a, j = rise.at(np.atleast_1d(t))
-        return s * inverse_dynamics(plant, phi, w, a, j).i - limits.i_max
+        inv = inverse_dynamics(plant, phi, w, a, j)
+        return s * inv.i - limits.i_max, np.where(np.isfinite(inv.v), s * inv.v - limits.v_max, np.inf)
 
     ts_grid = np.linspace(0.0, t_cap, 65)
-    ci = current(ts_grid)
-    over = np.flatnonzero(ci > 0)
+    ci, cv = excess(ts_grid)
+    over = np.flatnonzero((ci > 0) | (cv > 0))
     if not over.size:
         return None
     k = int(over[0])
@@ -733,13 +743,23 @@ def jerk_limited_pieces(plant: SymbolicPlant, limits: Limits, x0, w1: float) -> 
         return None
     from scipy.optimize import brentq
 
-    t1 = float(brentq(lambda q: float(current(q)[0]), ts_grid[k - 1], ts_grid[k], xtol=EVENT_XTOL,
-                      rtol=4 * np.finfo(float).eps))
+    # the rise ends where the current reaches its limit, or the voltage first (from a rate where the
+    # back-EMF and the amplifier's fold-back leave less than the rise's voltage: then v = V until the current
+    # reaches its limit, and on as for the bang-bang)
+    ends = []
+    for q, exc in enumerate(excess(ts_grid[k])):
+        if exc[0] > 0 and excess(ts_grid[k - 1])[q][0] <= 0:
+            ends.append((float(brentq(lambda t, q=q: float(excess(t)[q][0]), ts_grid[k - 1], ts_grid[k],
+                                      xtol=EVENT_XTOL, rtol=4 * np.finfo(float).eps)), q))
+    if not ends:
+        return None
+    t1, by = min(ends)
     phi1, w_1, _a, _j = (float(z[0]) for z in rise.at(np.array([t1])))
     if s * (w_1 - w1) >= 0:
         return None  # w1 reached before the current binds: not this case (the S-curve's)
     rise = Piece(0.0, t1, phi0, rise.c)
-    arcs = fl.arcs(t1, np.array([phi1, w_1, I]), True, False)
+    i_1 = I if by == 0 else float(inverse_dynamics(plant, *rise.at(np.array([t1]))).i[0])
+    arcs = fl.arcs(t1, np.array([phi1, w_1, i_1]), by == 0, False)
     if arcs is None:
         return None
     pieces = [rise] + arcs

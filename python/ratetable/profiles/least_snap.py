@@ -69,8 +69,10 @@ MAX_KNOTS = 200
 MARGIN = 1e-5
 #: A row enters the QP when the motion it was linearised on is within this fraction of its bound's scale.
 NEAR = 0.3
-#: Convergence: the largest change of the acceleration at the check points, relative to its peak.
+#: Convergence: the largest change of the acceleration at the check points, relative to its peak; and the
+#: change below which the nodes among the check points are kept where they are for the later rounds.
 A_TOL = 1e-5
+SETTLED = 1e-3
 #: Of the rows near their bound, those at one check point in THIN enter a round's first QP; a row its
 #: solution breaks is added (and carried to the next rounds).  Fewer rows than unknowns' worth on the arc
 #: where the current is held (measured on six requests: 0.16 against 0.23 s mean with every row).
@@ -268,12 +270,12 @@ def _nearest(rows: _Rows, carried: list[tuple[int, float]]) -> np.ndarray:
     return mark
 
 
-def check_points(plant: SymbolicPlant, limits: Limits, spl) -> np.ndarray:
-    """Where the QP's rows are: the motion's nodes (:func:`~ratetable.profiles.closed_form.motion_nodes`), and
-    where the rate crosses zero, :data:`FLIP_POINTS` rates each side, log-spaced from 1/20 of the smallest
-    low-speed friction scale to :data:`~ratetable.profiles.closed_form.FLIP_ZONE` times the largest (the
-    friction's flip, 2 T_C in tens of microseconds, between two nodes otherwise)."""
-    t = motion_nodes(plant, limits, [spl])[0]
+def check_points(plant: SymbolicPlant, limits: Limits, spl, nodes: np.ndarray | None = None) -> np.ndarray:
+    """Where the QP's rows are: the motion's nodes (:func:`~ratetable.profiles.closed_form.motion_nodes`, or
+    ``nodes``), and where the rate crosses zero, :data:`FLIP_POINTS` rates each side, log-spaced from 1/20 of
+    the smallest low-speed friction scale to :data:`~ratetable.profiles.closed_form.FLIP_ZONE` times the
+    largest (the friction's flip, 2 T_C in tens of microseconds, between two nodes otherwise)."""
+    t = motion_nodes(plant, limits, [spl])[0] if nodes is None else nodes
     scales = [plant.param(n) for n in LOW_SPEED_SCALES if n in plant.p_names]
     if not scales:
         return t
@@ -327,8 +329,9 @@ def least_snap_pieces(plant: SymbolicPlant, limits: Limits, start, end, T: float
     s = np.diff(pieces_at(first, knots)[3]) / h
     cur = SnapSpline.from_snaps(knots, z0, s)
     carried: list[tuple[int, float]] = []
+    nodes = None
     for _ in range(MAX_ROUNDS):
-        rows = _rows(plant, limits, cur, check_points(plant, limits, cur))
+        rows = _rows(plant, limits, cur, check_points(plant, limits, cur, nodes))
         if not all(np.all(np.isfinite(c)) for c in (rows.ka, rows.kj, rows.sc)) or np.isnan(rows.lo).any() \
                 or np.isnan(rows.hi).any():
             return None
@@ -352,7 +355,12 @@ def least_snap_pieces(plant: SymbolicPlant, limits: Limits, start, end, T: float
             return None
         a_old, a_new = cur.at(rows.t)[2], new.at(rows.t)[2]
         cur = new
-        if np.max(np.abs(a_new - a_old)) <= A_TOL * max(1.0, float(np.max(np.abs(a_new)))):
+        change = np.max(np.abs(a_new - a_old)) / max(1.0, float(np.max(np.abs(a_new))))
+        if change <= A_TOL:
             return [cur]
+        if nodes is None and change <= SETTLED:
+            # the nodes from now on where they are: they follow the motion's rate, and moved, they moved the
+            # optimum by up to 1.5e-4 of the acceleration peak round after round (measured under a jerk limit)
+            nodes = motion_nodes(plant, limits, [cur])[0]
     return None
 
