@@ -357,6 +357,35 @@ def test_a_jerk_limited_rise_that_meets_the_voltage_limit_first(plant, w0, w1, r
     assert np.max(np.abs(rp.x[2])) <= lim.i_max * (1 + 1e-4)
 
 
+@pytest.mark.parametrize("w0, w1", [(-160.58 * DEG, 60.66 * DEG), (274.33 * DEG, -279.06 * DEG)])
+def test_a_jerk_limited_change_through_zero_rate_goes_round_the_flip(plant, P, w0, w1, replay):
+    """Through zero rate under 20000 deg/s^3 the held current cannot follow the friction's flip (its
+    acceleration drops by ~2 T_S / J within ~0.2 ms: a jerk of ~1600 rad/s^3).  The held arc stops short of
+    the flip, the jerk limit takes the acceleration down to where the current-limited acceleration falls at
+    the jerk limit on the foot of the drop, and the current is held on from there.  Not derived: the OCP of
+    the same request (which went there before, 2-7 s) must not be faster, and is slower by less than one
+    interval (measured 0.28-0.76 h on four requests: it has to place the descent on its grid); the hand
+    current stays within the limit at every node; the FMU flies ``v_ff`` through the flip."""
+    lim = Limits.from_plant(plant, j_max=20000 * DEG)
+    res = min_time(plant, w0, w1, lim, warm=False)
+    prof = res.profile
+    assert prof.meta["method"] == JERK_LIMITED and not res.ocp
+    assert res.peaks["jerk"] == pytest.approx(lim.j_max, rel=1e-9)
+    assert res.peaks["current"] == pytest.approx(lim.i_max, rel=1e-9)
+    i_n = hand_inverse(P, prof.phi_ref, prof.w_ref, prof.a_ref, 0.0)[0]
+    assert np.max(np.abs(i_n)) <= lim.i_max * (1 + 1e-8)
+    # the descent: near zero rate the current leaves its limit (the acceleration below the held one)
+    near = np.abs(prof.w_ref) < 0.02
+    assert near.any() and np.min(np.abs(i_n[near])) < lim.i_max * (1 - 1e-4)
+    ocp = min_time(plant, w0, w1, lim, warm=False, method="ocp")
+    T, T_o, N = prof.duration, ocp.profile.duration, int(ocp.profile.meta["N"])
+    assert res.bounds[0] <= T <= T_o * (1 + 1e-6) and T_o - T <= T_o / N, ((T_o - T) / (T_o / N))
+    x0 = [0.0, w0, float(steady_state(plant, w0, 0.0).i[0])]
+    rp = replay(prof, x0, t_eval=prof.t)
+    assert np.max(np.abs(rp.x[1] - prof.w_ref)) < 1e-5 * abs(w1 - w0), np.max(np.abs(rp.x[1] - prof.w_ref))
+    assert np.max(np.abs(rp.x[2])) <= lim.i_max * (1 + 1e-4)
+
+
 def test_the_root_in_a_step_whose_event_holds_at_its_start_is_zero():
     from ratetable.profiles.closed_form import _root_in_step
 

@@ -352,6 +352,11 @@ def closed_form_profile(plant: SymbolicPlant, limits: Limits, pieces: list[Piece
 
 # --- minimum time where the current or the voltage binds: the bang-bang voltage --------------------------
 
+#: Under a jerk limit the held current goes round the friction's flip by a descent at the jerk limit that
+#: meets the current-limited acceleration where it falls at ``(1 - ROUND_MARGIN) j_max`` (the held arc after
+#: it then keeps the jerk inside the limit by that much; the descent is above the limit by ~1e-10 A for it).
+ROUND_MARGIN = 1e-4
+
 #: Integration steps of the bang-bang motion (classical RK4), in electrical time constants ``tau_e = L/R``
 #: and over the model's stiffness ``lambda`` at the current limit.  Where the voltage steps (the start,
 #: the stop) the current's fast transient needs ``h = min(tau_e/128, 0.05/lambda)`` (RK4's error at
@@ -572,8 +577,82 @@ class _Flight:
         self.scales = [plant.param(n) for n in LOW_SPEED_SCALES if n in plant.p_names]
         self.zone = HELD_FLIP_ZONE * max(self.scales) if self.scales else 0.0
         self.a_best, self.a_up, _w = current_limited_acceleration(plant, limits, self.w0, w1)
+        #: the jerk limit the arcs keep round the friction's flip (set by :func:`jerk_limited_pieces`)
+        self.j_lim: float | None = None
         # far beyond any reach of w1 (a_up: the slowest rate's best acceleration)
         self.t_stop = 4.0 * abs(w1 - self.w0) / self.a_up + 100 * tau_e if self.a_up > 0 else 0.0
+
+    def _round_the_flip(self, t_p: float, x_p):
+        """Under the jerk limit ``j_lim``, round the friction's flip at zero rate with the current held: from
+        ``(t_p, x_p)`` (the arc's state where its rate entered the flip's zone) the held current on to ``t_a``,
+        then ``j = -s j_lim`` until the rate reaches ``w_m``, where the current-limited acceleration ``A(w)``
+        (``s accel(phi, w, I)``) falls at ``(1 - ROUND_MARGIN) j_lim`` per second on the foot of its drop past
+        zero, with ``a = A(w_m)`` there: the largest acceleration under ``A`` whose jerk stays within the limit (``A`` drops at
+        the flip faster than ``j_lim``; before and after it changes slower).  ``t_a`` is the root of that
+        condition.  Returns ``(pieces, t_m, x_m)`` to go on holding the current from, or None.  Not derived:
+        checked against the OCP (tests/profiles/test_closed_form.py)."""
+        from scipy.optimize import brentq
+
+        plant, s, I, J = self.plant, self.s, self.I, self.j_lim
+
+        def a_cur(w):
+            return s * np.asarray(mapped(plant.accel, w.size)(np.vstack([np.full(w.size, x_p[0]), w,
+                                                                          np.full(w.size, I)]), plant.p)).ravel()
+
+        wz = s * np.linspace(-self.zone, self.zone, 4001)
+        A = a_cur(wz)
+        # along the held arc u = s w grows at A, so A changes at A_u A per second: the descent (slope -J) must
+        # meet A where that slope is -J on the convex foot of the drop (the last such rate before A's least),
+        # so that below it A falls no faster than J and the held current can follow again
+        k_min = int(np.argmin(np.where(s * wz > 0, A, np.inf)))
+        k_top = int(np.argmax(A[:k_min + 1]))
+        rate = np.gradient(A, s * wz) * A
+        steep = np.flatnonzero(rate[k_top:k_min + 1] <= -J)
+        if not steep.size:
+            return [], t_p, np.asarray(x_p, float)  # the flip is within the jerk limit: hold on through it
+        # the crossing of -J (1 - ROUND_MARGIN) between that grid rate and the next, on a finer grid
+        k = k_top + int(steep[-1])
+        uf = np.linspace(s * wz[max(k - 1, 0)], s * wz[min(k + 2, wz.size - 1)], 2001)
+        Af = a_cur(s * uf)
+        rf = np.gradient(Af, uf) * Af + J * (1 - ROUND_MARGIN)
+        cross = np.flatnonzero((rf[:-1] <= 0) & (rf[1:] > 0))
+        if not cross.size:
+            return None
+        q = int(cross[-1])
+        w_m = float(s * (uf[q] - rf[q] * (uf[q + 1] - uf[q]) / (rf[q + 1] - rf[q])))
+
+        # the held current on towards zero rate (fine steps: the flip's zone), where the descent starts
+        tg, xg, k = _fly(plant, x_p, t_p, self.held_step, None, I, self.V, lambda xs, a, j, sv: s * xs[1] >= 0,
+                         self.t_stop)
+        if k is None:
+            return None
+        held = Flown(t_p, float(tg[k]), tg[:k + 1], xg[:, :k + 1], plant, None, I, self.V)
+
+        def descent(t_a):
+            phi_a, w_a, a_a, _j = (float(z[0]) for z in held.at(np.array([t_a])))
+            disc = a_a * a_a - 2.0 * J * s * (w_m - w_a)
+            if disc < 0:
+                return None  # the acceleration would reach zero before the rate reaches w_m
+            return phi_a, w_a, a_a, (s * a_a - math.sqrt(disc)) / J
+
+        def g(t_a):
+            d = descent(t_a)
+            if d is None:
+                return -math.inf
+            phi_a, w_a, a_a, tau = d
+            a_m = a_a - s * J * tau
+            phi_m = phi_a + tau * (w_a + tau * (a_a / 2 - s * J * tau / 6))
+            return s * (a_m - float(plant.accel(np.array([phi_m, w_m, I]), plant.p)))
+
+        if not (g(t_p) < 0 < g(float(tg[k]))):
+            return None
+        t_a = float(brentq(g, t_p, float(tg[k]), xtol=EVENT_XTOL, rtol=4 * np.finfo(float).eps))
+        phi_a, w_a, a_a, tau = descent(t_a)
+        m = int(np.searchsorted(tg[:k + 1], t_a, side="right"))
+        bridge = Flown(t_p, t_a, tg[:m], xg[:, :m], plant, None, I, self.V)
+        down = Piece(t_a, t_a + tau, phi_a, (w_a, a_a, -s * J / 2))
+        phi_m, _w = down.end()
+        return [bridge, down], t_a + tau, np.array([phi_m, w_m, I])
 
     def held_step(self, x) -> float:
         h = HELD_PER_TAU * self.tau_e
@@ -602,9 +681,22 @@ class _Flight:
         x = np.asarray(x, float).copy()
         reached = lambda xs: s * (xs[1] - w1) > 0  # noqa: E731
         for _ in range(MAX_ARCS):
+            # under a jerk limit the held current cannot follow the friction's flip at zero rate (a jerk of
+            # ~1600 rad/s^3 for the default table): the arc stops short of the flip's zone to go round it
+            flip_ahead = on_arc and self.j_lim is not None and self.scales and s * x[1] < -self.zone
             if on_arc:
-                watch = lambda xs, a, j, sv: reached(xs) | (s * sv < 0)  # noqa: E731
+                watch = lambda xs, a, j, sv: (reached(xs) | (s * sv < 0)  # noqa: E731
+                                              | (flip_ahead & (s * xs[1] >= -self.zone)))
                 tg, xg, k = _fly(plant, x, t, self.held_step, None, I, V, watch, self.t_stop)
+                if k is not None and flip_ahead and s * xg[1, k] >= -self.zone and not reached(xg[:, k:k + 1])[0] \
+                        and not s * float(self.one_held(xg[:, k], 0.0)[3]) < 0:
+                    pieces.append(Flown(t, float(tg[k]), tg[:k + 1], xg[:, :k + 1], plant, None, I, V))
+                    went = self._round_the_flip(float(tg[k]), xg[:, k])
+                    if went is None:
+                        return None
+                    pieces += went[0]
+                    t, x = went[1], went[2]
+                    continue
             else:
                 # an arc that starts with a step of the voltage needs the fine step; one that joins the
                 # current arc smoothly the coarser
@@ -721,6 +813,7 @@ def jerk_limited_pieces(plant: SymbolicPlant, limits: Limits, x0, w1: float) -> 
     J = limits.j_max
     if not (fl.a_up > 0 and math.isfinite(J)):
         return None
+    fl.j_lim = J
     s, I = fl.s, fl.I
     phi0, w0 = float(fl.x0[0]), fl.w0
     # the rise: a = s J t until the current reaches I (before a reaches a_best, the most the current gives)
