@@ -87,9 +87,9 @@ def run_kind(plant, limits, kind, reqs, n_cold, method):
         else:
             sizes.add(size)
             first.append((size, *row, src))
+    if len(feasible) < len(reqs):
+        print(f"\n{kind}: {len(reqs) - len(feasible)} of {len(reqs)} requests refused as infeasible (the lower bound)")
     # baseline: the last requests again, cold (problem built, no warm start), against their warm times
-    print(f"\n{kind}: {len(reqs) - len(feasible)} of {len(reqs)} requests refused as infeasible (the lower bound)"
-          if len(feasible) < len(reqs) else "")
     cold = []
     for req in feasible[-n_cold:]:
         t0 = time.perf_counter()

@@ -52,7 +52,7 @@ import numpy as np
 
 from ratetable.profiles.closed_form import FLIP_ZONE, motion_nodes, pieces_at, plateau_pieces, quintic_pieces
 from ratetable.profiles.flip import LOW_SPEED_SCALES
-from ratetable.profiles.inverse import _padded_size, mapped
+from ratetable.profiles.inverse import _inverse_setup, _padded_size, mapped
 from ratetable.profiles.limits import Limits, current_limited_acceleration
 from ratetable.profiles.symbolic import SymbolicPlant
 
@@ -148,20 +148,10 @@ def _row_function(f_v: ca.Function, accel: ca.Function, n_p: int) -> ca.Function
     Outputs: ``a_hi, a_lo`` (the acceleration at ``+-i_lim``); ``c_a, c_j, c_0`` (``di`` linear in ``a, j``);
     ``h_a, h_0`` and ``l_a, l_0`` (what the amplifier gives at ``+v_lim`` and ``-v_lim``, linear in ``a``).
     """
-    phi, w, a, j = (ca.SX.sym(n) for n in ("phi", "w", "a", "j"))
-    p = ca.SX.sym("p", n_p)
+    # the current a motion needs and its rate, as the inverse dynamics has them (the same expressions)
+    phi, w, a, j, p, i, _acc, di, _v, _res, _dres = _inverse_setup(f_v, accel, n_p)
     i_lim, v_lim = ca.SX.sym("i_lim"), ca.SX.sym("v_lim")
-    i_sym = ca.SX.sym("i")
-    x_sym = ca.vertcat(phi, w, i_sym)
-    acc = accel(x_sym, p)
-    r_i = ca.Function("r_i", [i_sym, phi, w, a, p], [acc - a, ca.jacobian(acc, i_sym)])
-    i = ca.SX(0)
-    for _ in range(3):  # Newton from 0, exact after one step when accel is affine in i
-        r, d = r_i(i, phi, w, a, p)
-        i = i - r / d
     x = ca.vertcat(phi, w, i)
-    g = ca.Function("g", [x_sym, p], [ca.jacobian(acc, x_sym)])(x, p)
-    di = (j - g[0] * w - g[1] * a) / g[2]
     c_a, c_j = ca.jacobian(di, a), ca.jacobian(di, j)
     out = [accel(ca.vertcat(phi, w, i_lim), p), accel(ca.vertcat(phi, w, -i_lim), p), c_a, c_j,
            di - c_a * a - c_j * j]
