@@ -392,3 +392,18 @@ def test_the_root_in_a_step_whose_event_holds_at_its_start_is_zero():
     assert _root_in_step(lambda d: 1.0 + d, 1e-3) == 0.0
     assert _root_in_step(lambda d: d - 4e-4, 1e-3) == pytest.approx(4e-4, abs=1e-14)
     assert _root_in_step(lambda d: -1.0, 1e-3) == 1e-3  # the step saw it, the single step not: its end
+
+
+def test_the_bracketed_root_finder_against_the_hand_roots():
+    """``_bracketed_root`` (regula falsi, Illinois) on functions with known roots, one of them flat on one side
+    (plain regula falsi stalls there) and one with ``-inf`` at the left end (the flip's descent search)."""
+    import math
+
+    from ratetable.profiles.closed_form import EVENT_XTOL, _bracketed_root
+
+    for g, lo, hi, root in ((lambda t: t**3 - 2.0, 0.0, 2.0, 2.0 ** (1 / 3)),
+                            (lambda t: math.exp(40 * (t - 0.3)) - 1.0, 0.0, 1.0, 0.3),
+                            (lambda t: -math.inf if t < 0.1 else t - 0.25, 0.0, 1.0, 0.25)):
+        assert abs(_bracketed_root(g, lo, hi) - root) <= 2 * EVENT_XTOL
+    with pytest.raises(ValueError, match="no sign change"):
+        _bracketed_root(lambda t: t + 1.0, 0.0, 1.0)

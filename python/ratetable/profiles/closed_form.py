@@ -505,11 +505,9 @@ def _fly(plant: SymbolicPlant, x, t, step, v, held_i, v_lim, watch, t_stop):
 
 def _root_in_step(g, h, dg=None) -> float:
     """The root of ``g(dt)`` on ``[0, h]`` (``g(0) <= 0 < g(h)``): Newton's method when ``dg(dt) -> (g, g')``
-    is given (kept inside the bracket), else Brent's.  0 when ``g(0) > 0`` already: the event held where the
-    step began (the arc's first point, which the chunks' watch does not see; e.g. a jerk-limited rise that
-    reaches the current limit where the voltage cannot hold it)."""
-    from scipy.optimize import brentq
-
+    is given (kept inside the bracket), else :func:`_bracketed_root`.  0 when ``g(0) > 0`` already: the event
+    held where the step began (the arc's first point, which the chunks' watch does not see; e.g. a
+    jerk-limited rise that reaches the current limit where the voltage cannot hold it)."""
     if g(0.0) > 0:
         return 0.0
     if dg is not None:
@@ -528,7 +526,39 @@ def _root_in_step(g, h, dg=None) -> float:
             dt = new
     if not g(h) > 0:
         return h  # the chunk's step saw the event, the single step not: they differ by rounding only
-    return float(brentq(g, 0.0, h, xtol=EVENT_XTOL, rtol=4 * np.finfo(float).eps))
+    return _bracketed_root(g, 0.0, h)
+
+
+def _bracketed_root(g, lo: float, hi: float) -> float:
+    """The root of ``g`` in ``[lo, hi]``, ``g(lo) <= 0 < g(hi)``, to :data:`EVENT_XTOL` (or 4 eps relative):
+    the Illinois variant of regula falsi, bisecting when two steps did not halve the bracket (a ``-inf`` end
+    bisects too).  ValueError when ``g`` does not change sign.  Here rather than scipy's ``brentq``: the
+    first import of ``scipy.optimize`` takes 1.0 s in a process (measured), paid by its first request."""
+    g_lo, g_hi = g(lo), g(hi)
+    if not g_lo <= 0 < g_hi:
+        raise ValueError(f"no sign change of the event function on [{lo!r}, {hi!r}]: {g_lo!r}, {g_hi!r}")
+    side, widths = 0, [hi - lo] * 2
+    for _ in range(200):
+        if hi - lo <= EVENT_XTOL + 4 * np.finfo(float).eps * abs(hi):
+            break
+        q = lo - g_lo * (hi - lo) / (g_hi - g_lo) if math.isfinite(g_lo) and math.isfinite(g_hi) else math.nan
+        if not lo < q < hi or hi - lo > 0.5 * widths[-2]:
+            q = 0.5 * (lo + hi)
+        widths.append(hi - lo)
+        gq = g(q)
+        if gq == 0:
+            return float(q)
+        if gq > 0:
+            hi, g_hi = q, gq
+            if side > 0:
+                g_lo *= 0.5
+            side = 1
+        else:
+            lo, g_lo = q, gq
+            if side < 0:
+                g_hi *= 0.5
+            side = -1
+    return float(0.5 * (lo + hi))
 
 
 def _switch(g, t_hi: float, g_hi: float, slope: float) -> float:
@@ -591,8 +621,6 @@ class _Flight:
         the flip faster than ``j_lim``; before and after it changes slower).  ``t_a`` is the root of that
         condition.  Returns ``(pieces, t_m, x_m)`` to go on holding the current from, or None.  Not derived:
         checked against the OCP (tests/profiles/test_closed_form.py)."""
-        from scipy.optimize import brentq
-
         plant, s, I, J = self.plant, self.s, self.I, self.j_lim
 
         def a_cur(w):
@@ -646,7 +674,7 @@ class _Flight:
 
         if not (g(t_p) < 0 < g(float(tg[k]))):
             return None
-        t_a = float(brentq(g, t_p, float(tg[k]), xtol=EVENT_XTOL, rtol=4 * np.finfo(float).eps))
+        t_a = _bracketed_root(g, t_p, float(tg[k]))
         phi_a, w_a, a_a, tau = descent(t_a)
         m = int(np.searchsorted(tg[:k + 1], t_a, side="right"))
         bridge = Flown(t_p, t_a, tg[:m], xg[:, :m], plant, None, I, self.V)
@@ -834,16 +862,13 @@ def jerk_limited_pieces(plant: SymbolicPlant, limits: Limits, x0, w1: float) -> 
     k = int(over[0])
     if k == 0:
         return None
-    from scipy.optimize import brentq
-
     # the rise ends where the current reaches its limit, or the voltage first (from a rate where the
     # back-EMF and the amplifier's fold-back leave less than the rise's voltage: then v = V until the current
     # reaches its limit, and on as for the bang-bang)
     ends = []
     for q, exc in enumerate(excess(ts_grid[k])):
         if exc[0] > 0 and excess(ts_grid[k - 1])[q][0] <= 0:
-            ends.append((float(brentq(lambda t, q=q: float(excess(t)[q][0]), ts_grid[k - 1], ts_grid[k],
-                                      xtol=EVENT_XTOL, rtol=4 * np.finfo(float).eps)), q))
+            ends.append((_bracketed_root(lambda t, q=q: float(excess(t)[q][0]), ts_grid[k - 1], ts_grid[k]), q))
     if not ends:
         return None
     t1, by = min(ends)
