@@ -617,8 +617,8 @@ class _Flight:
         ``(t_p, x_p)`` (the arc's state where its rate entered the flip's zone) the held current on to ``t_a``,
         then ``j = -s j_lim`` until the rate reaches ``w_m``, where the current-limited acceleration ``A(w)``
         (``s accel(phi, w, I)``) falls at ``(1 - ROUND_MARGIN) j_lim`` per second on the foot of its drop past
-        zero, with ``a = A(w_m)`` there: the largest acceleration under ``A`` whose jerk stays within the limit (``A`` drops at
-        the flip faster than ``j_lim``; before and after it changes slower).  ``t_a`` is the root of that
+        zero, with ``a = A(w_m)`` there: the largest acceleration under ``A`` whose jerk stays within the limit
+        (``A`` drops at the flip faster than ``j_lim``; before and after it changes slower).  ``t_a`` is the root of that
         condition.  Returns ``(pieces, t_m, x_m)`` to go on holding the current from, or None.  Not derived:
         checked against the OCP (tests/profiles/test_closed_form.py)."""
         plant, s, I, J = self.plant, self.s, self.I, self.j_lim

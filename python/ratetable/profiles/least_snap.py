@@ -17,7 +17,8 @@ posed on the motion alone:
   :data:`KNOT_SPACING` apart, between :data:`MIN_KNOTS` and :data:`MAX_KNOTS` of them).  Then ``j, a, w,
   phi`` anywhere are the start state's polynomial plus a linear function of the snaps: a unit snap on
   ``[t_m, t_m+1]`` adds ``P_k(t - t_m) - P_k(t - t_m+1)`` with ``P_k(u) = max(u, 0)^k / k!`` (``k`` = 1 for
-  ``j`` .. 4 for ``phi``).  The cost is ``h sum s_m^2``, exactly, and the end values ``w, a, j`` are three linear equations.
+  ``j`` .. 4 for ``phi``).  The cost is ``h sum s_m^2``, exactly, and the end values ``w, a, j`` are three
+  linear equations.
 * **The limits at the check points** (the nodes :func:`~ratetable.profiles.closed_form.motion_nodes` puts
   on the motion, the ones its check uses) are rows of a QP:
 
@@ -28,9 +29,11 @@ posed on the motion alone:
   - acceleration, jerk and rate limits when finite (linear as they are).
 
   ``phi`` and ``w`` in those rows are frozen at the previous motion (a fixed point, started from the
-  quintic): the limits depend on them weakly (friction, cogging, back-EMF), and ``a``, ``j``, the
-  variables they bind, enter exactly or linearised.  Rows far from their bound are left out
-  (:data:`NEAR`) and added back when a solution breaks one.
+  plateau under the largest current-limited acceleration when steady to steady, else from the quintic): the
+  limits depend on them weakly (friction, cogging, back-EMF), and ``a``, ``j``, the variables they bind,
+  enter exactly or linearised.  Rows far from their bound are left out (:data:`NEAR`) and added back when a
+  solution breaks one; once a round moves the acceleration by less than :data:`SETTLED`, the nodes among the
+  check points stay where they are (only the flip's points follow the crossing).
 * **Each QP** (identity Hessian, dense rows) is solved by DAQP (CasADi's ``daqp`` conic, a dual active-set
   method).  The iteration stops when the acceleration at the check points moves less than :data:`A_TOL`
   of its peak (2-3 rounds of 1-4 QPs each on the requests measured; 0.03-0.13 s per request).
@@ -56,7 +59,8 @@ from ratetable.profiles.inverse import _inverse_setup, _padded_size, mapped
 from ratetable.profiles.limits import Limits, current_limited_acceleration
 from ratetable.profiles.symbolic import SymbolicPlant
 
-__all__ = ["SnapSpline", "least_snap_pieces", "KNOT_SPACING", "MAX_KNOTS", "LEAST_SNAP"]
+__all__ = ["SnapSpline", "least_snap_pieces", "check_points", "snap_rows", "free_motion", "KNOT_SPACING",
+           "MIN_KNOTS", "MAX_KNOTS", "LEAST_SNAP"]
 
 #: Spacing of the snap's knots [s], and the least and most knot intervals (the QP's variables).  The cost
 #: falls as ``1/M^2`` towards the continuous optimum: measured on three current-limited requests of 0.1-0.2 s,
