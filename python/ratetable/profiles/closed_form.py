@@ -262,15 +262,15 @@ def _voltage_resolved(plant: SymbolicPlant, limits: Limits, pieces: list,
     """
     tol = V_TOL * limits.v_max
     grids = [np.asarray(g, float) for g in grids]
-    v_nodes = []
-    for pc, g in zip(pieces, grids):
-        phi, w, a, j = pc.at(g)
-        if not np.all(np.abs(inverse_current(plant, phi, w, a)) <= limits.i_max * (1 + LIMIT_RTOL)):
-            return None  # the current first: one call, where the voltage's Newton iterations take 40
-        inv = inverse_dynamics(plant, phi, w, a, j)
-        if not np.all(inv.ok) or violations(limit_peaks(inv.i, inv.v, a, j, w), limits, LIMIT_RTOL):
-            return None  # broken at the nodes already: no refinement can mend it
-        v_nodes.append(inv.v)
+    # every piece's nodes in one evaluation (the calls' overhead, not the columns, is most of the cost)
+    vals = [pc.at(g) for pc, g in zip(pieces, grids)]
+    phi, w, a, j = (np.concatenate([v[q] for v in vals]) for q in range(4))
+    if not np.all(np.abs(inverse_current(plant, phi, w, a)) <= limits.i_max * (1 + LIMIT_RTOL)):
+        return None  # the current first: one call, where the voltage's Newton iterations take 40
+    inv = inverse_dynamics(plant, phi, w, a, j)
+    if not np.all(inv.ok) or violations(limit_peaks(inv.i, inv.v, a, j, w), limits, LIMIT_RTOL):
+        return None  # broken at the nodes already: no refinement can mend it
+    v_nodes = np.split(inv.v, np.cumsum([g.size for g in grids])[:-1])
     active = [np.arange(g.size - 1) for g in grids]
     for _ in range(V_ROUNDS):
         mids = [0.5 * (g[k] + g[k + 1]) for g, k in zip(grids, active)]

@@ -271,17 +271,10 @@ def _hermite(tq, t0, t1, x0, x1, d0, d1):
     return h00 * x0 + h10 * h * d0 + h01 * x1 + h11 * h * d1
 
 
-def _padded(n: int) -> int:
-    """``n`` rounded up to a multiple of 16: few distinct map sizes, so the mapped functions are reused."""
-    return 16 * math.ceil(n / 16)
-
-
 def _eval(fn: ca.Function, *args):
     """``fn`` over the columns of ``args`` (2-D, same column count; 1-D and scalars broadcast) as (rows, n)."""
     n = max(np.shape(a)[-1] for a in args if np.ndim(a) == 2)
-    m = _padded(n)
-    padded = [np.pad(a, ((0, 0), (0, m - n)), mode="edge") if np.ndim(a) == 2 else a for a in args]
-    return np.asarray(mapped(fn, m)(*padded))[:, :n]
+    return np.asarray(mapped(fn, n)(*args))  # padded to few map sizes inside
 
 
 def compensate(plant: SymbolicPlant, smoothing: Smoothing, limits: Limits, t, x, v, what: str):

@@ -155,7 +155,7 @@ def _inverse_parts(f_v: ca.Function, accel: ca.Function, n_p: int) -> tuple[ca.F
 MAP_CHUNK = 1024
 
 
-@functools.lru_cache(maxsize=128)
+@functools.lru_cache(maxsize=1024)
 def _map_of(fn: ca.Function, n: int, shared: tuple[int, ...]) -> ca.Function:
     return fn.map(f"map{n}_{fn.name()}", "serial", n, list(shared), [])
 
@@ -192,57 +192,66 @@ class _Chunked:
                               + [self.fn.index_in(k) for k, a in kwargs.items() if not self._columns(a)]))
         if not kwargs and len(args) == self.fn.n_in() and _bufferable(self.fn):
             return self._buffered(args, shared)
-        if self.n <= MAP_CHUNK:
-            return _map(self.fn, self.n, shared)(*args, **kwargs)
-        F, m = _map(self.fn, MAP_CHUNK, shared), MAP_CHUNK
+        if self.n == 0:
+            return _map(self.fn, 0, shared)(*args, **kwargs)
+        m = _padded_size(min(self.n, MAP_CHUNK))
+        F = _map(self.fn, m, shared)
         parts = []
         for lo in range(0, self.n, m):
             hi = min(lo + m, self.n)
             out = F(*[self._split(a, lo, hi, m) for a in args],
                     **{k: self._split(a, lo, hi, m) for k, a in kwargs.items()})
             parts.append((out, hi - lo))
-        first = parts[0][0]
+        first, fn = parts[0][0], self.fn
+        # an output of c columns per evaluation holds c * m columns; the first c * w are the real ones
         if isinstance(first, dict):
-            return {k: np.hstack([np.asarray(o[k])[:, :w] for o, w in parts]) for k in first}
+            return {k: np.hstack([np.asarray(o[k])[:, :w * fn.size2_out(k)] for o, w in parts]) for k in first}
         if isinstance(first, (tuple, list)):
-            return [np.hstack([np.asarray(o[i])[:, :w] for o, w in parts]) for i in range(len(first))]
-        return np.hstack([np.asarray(o)[:, :w] for o, w in parts])
+            return [np.hstack([np.asarray(o[i])[:, :w * fn.size2_out(i)] for o, w in parts])
+                    for i in range(len(first))]
+        return np.hstack([np.asarray(o)[:, :w * fn.size2_out(0)] for o, w in parts])
 
     def _buffered(self, args, shared):
-        """The same maps evaluated through function buffers: numpy in and out (one array per output)."""
+        """The same maps evaluated through function buffers: numpy in and out (one array per output).
+
+        Each mapped input and each output has one block of ``m`` columns, reused by every chunk: the chunk's
+        columns are copied in (the last one repeated into the padding) and the real ones copied out.
+        """
         fn, n = self.fn, self.n
-        m = max(1, min(n, MAP_CHUNK))
+        m = _padded_size(min(n, MAP_CHUNK))
         F = _map(fn, m, shared)
         nnz_in, size_in, size_out = _shapes(fn)
-        flat = []
+        outs = [np.empty((r, n * c)) for r, c in size_out]
+        if n == 0:
+            return outs[0] if len(outs) == 1 else tuple(outs)
+        buf, ev = F.buffer()
+        blocks = []  # (input, its block): the block's rows are the map's columns, C order = the map's order
         for k, a in enumerate(args):
             a = np.asarray(a, float)
             if k in shared:
                 if a.size != nnz_in[k]:
                     a = np.broadcast_to(a, size_in[k])
                 a = np.ascontiguousarray(np.ravel(a, order="F"))
-            flat.append(a)
-        outs = [np.empty((r, n * c)) for r, c in size_out]
-        if n == 0:
-            return outs[0] if len(outs) == 1 else tuple(outs)
-        buf, ev = F.buffer()
+                buf.set_arg(k, memoryview(a))
+                blocks.append((a, a))
+            else:
+                blk = np.empty((m, a.shape[0]))
+                buf.set_arg(k, memoryview(blk))
+                blocks.append((a, blk))
+        res = [np.empty((m * c, r)) for r, c in size_out]
+        for k, r in enumerate(res):
+            buf.set_res(k, memoryview(r))
+        mapped_in = [(a, blk) for k, (a, blk) in enumerate(blocks) if k not in shared]
         for lo in range(0, n, m):
             hi = min(lo + m, n)
-            keep = []
-            for k, a in enumerate(flat):
-                if k not in shared:
-                    a = a[:, lo:hi]
-                    if hi - lo < m:
-                        a = np.pad(a, ((0, 0), (0, m - (hi - lo))), mode="edge")
-                    a = np.ascontiguousarray(a.ravel() if a.shape[0] == 1 else np.ravel(a, order="F"))
-                keep.append(a)
-                buf.set_arg(k, memoryview(a))
-            res = [np.empty(r * c * m) for r, c in size_out]
-            for k, r in enumerate(res):
-                buf.set_res(k, memoryview(r))
+            w = hi - lo
+            for a, blk in mapped_in:
+                blk[:w] = a[:, lo:hi].T
+                if w < m:
+                    blk[w:] = a[:, hi - 1]
             ev()
             for k, (r, c) in enumerate(size_out):
-                outs[k][:, lo * c:hi * c] = res[k].reshape(r, m * c, order="F")[:, :(hi - lo) * c]
+                outs[k][:, lo * c:hi * c] = res[k][:w * c].T
         return outs[0] if len(outs) == 1 else tuple(outs)
 
 
@@ -301,10 +310,8 @@ def inverse_dynamics(plant: SymbolicPlant, phi, w, a, j) -> InverseDynamics:
     active = np.arange(n)
     for it in range(1, _NEWTON_V + 1):
         k = active
-        m = _padded_size(k.size)
-        kk = np.pad(k, (0, m - k.size), mode="edge") if m > k.size else k
-        nxt = mapped(step, m)(v[kk][None, :], phi[kk][None, :], w[kk][None, :], i[kk][None, :], di[kk][None, :],
-                              plant.p).ravel()[:k.size]
+        nxt = mapped(step, k.size)(v[k][None, :], phi[k][None, :], w[k][None, :], i[k][None, :], di[k][None, :],
+                                   plant.p).ravel()  # padded to few map sizes inside
         v[k] = nxt
         hist.append(v.copy())
         done = np.isnan(nxt) & np.isnan(hist[it - 1][k])  # NaN stays NaN
@@ -316,6 +323,14 @@ def inverse_dynamics(plant: SymbolicPlant, phi, w, a, j) -> InverseDynamics:
                 done |= now
         active = k[~done]
         if not active.size:
+            break
+        if active.size < UNROLLED_BELOW:
+            # the slow tail (columns near the amplifier's asymptote converge over all the iterations): one
+            # call of the unrolled function for them, not one call per iteration (its v: the same values,
+            # NaN already where the residual check fails, which ``end`` below keeps)
+            k = active
+            fn = mapped(_inverse_function(plant.f_v, plant.accel, len(plant.p)), k.size)
+            v[k] = np.asarray(fn(phi[k][None, :], w[k][None, :], a[k][None, :], j[k][None, :], plant.p)[2]).ravel()
             break
     v = mapped(end, n)(v[None, :], phi[None, :], w[None, :], i[None, :], di[None, :], scale[None, :],
                        bad_i[None, :], plant.p).ravel()
@@ -330,7 +345,13 @@ def inverse_current(plant: SymbolicPlant, phi, w, a) -> np.ndarray:
 
 
 def _padded_size(n: int) -> int:
-    """``n`` rounded up to 16 times a power of two (at most :data:`MAP_CHUNK`, then its multiples): few map sizes."""
+    """``n`` rounded up to 16 times a power of two (at most :data:`MAP_CHUNK`, then its multiples): few map sizes.
+
+    Every mapped evaluation pads its columns to this size (:class:`_Chunked`), so each map is built once per
+    size.  Building one costs 1.5-3 ms, its evaluation 0.4-0.6 ms whether over 100 or 500 columns (the
+    inverse's start, measured): evaluations of varying length (the closed forms' chunks, the Newton
+    iterations' shrinking column sets) had built ~900 maps in 60 requests, and padding costs little.
+    """
     if n >= MAP_CHUNK:
         return MAP_CHUNK * -(-n // MAP_CHUNK)
     m = 16

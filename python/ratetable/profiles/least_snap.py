@@ -55,7 +55,7 @@ import numpy as np
 
 from ratetable.profiles.closed_form import FLIP_ZONE, motion_nodes, pieces_at, plateau_pieces, quintic_pieces
 from ratetable.profiles.flip import LOW_SPEED_SCALES
-from ratetable.profiles.inverse import _inverse_setup, _padded_size, mapped
+from ratetable.profiles.inverse import _inverse_setup, mapped
 from ratetable.profiles.limits import Limits, current_limited_acceleration
 from ratetable.profiles.symbolic import SymbolicPlant
 
@@ -230,10 +230,9 @@ def _rows(plant: SymbolicPlant, limits: Limits, spl, t: np.ndarray) -> _Rows:
     """The limits at the check points ``t``, linear in ``a, j`` at the angle and rate of the motion ``spl``."""
     ph, w, a, j = spl.at(t)
     n = t.size
-    m = _padded_size(n)  # few map sizes (they are cached, with the inverse dynamics' own)
-    fn = mapped(_row_function(plant.f_v, plant.accel, len(plant.p)), m)
+    fn = mapped(_row_function(plant.f_v, plant.accel, len(plant.p)), n)  # padded to few map sizes inside
     i_lim, v_lim = limits.i_max * (1 - MARGIN), limits.v_max * (1 - MARGIN)
-    cols = [np.pad(z, (0, m - n), mode="edge")[None, :] for z in (ph, w, a, j)]
+    cols = [z[None, :] for z in (ph, w, a, j)]
     a_hi, a_lo, c_a, c_j, c_0, h_a, h_0, l_a, l_0 = (np.asarray(o).ravel()[:n] for o in
                                                      fn(*cols, plant.p, i_lim, v_lim))
     zero, one, inf = np.zeros(n), np.ones(n), np.full(n, np.inf)
