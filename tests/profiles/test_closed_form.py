@@ -357,15 +357,30 @@ def test_a_jerk_limited_rise_that_meets_the_voltage_limit_first(plant, w0, w1, r
     assert np.max(np.abs(rp.x[2])) <= lim.i_max * (1 + 1e-4)
 
 
-@pytest.mark.parametrize("w0, w1", [(-160.58 * DEG, 60.66 * DEG), (274.33 * DEG, -279.06 * DEG)])
-def test_a_jerk_limited_change_through_zero_rate_goes_round_the_flip(plant, P, w0, w1, replay):
+@pytest.mark.parametrize("w0, w1, start", [
+    (-160.58 * DEG, 60.66 * DEG, "held"), (274.33 * DEG, -279.06 * DEG, "held"),
+    # the rise reaches the current limit inside the flip's zone: the current held a little, then the descent
+    (-64.0 * DEG, 150.0 * DEG, "held"),
+    # ... or so near zero rate that the descent starts on the rise, before the current reaches its limit
+    (-60.0 * DEG, 200.0 * DEG, "rise"), (59.9 * DEG, -150.0 * DEG, "rise")])
+def test_a_jerk_limited_change_through_zero_rate_goes_round_the_flip(plant, P, w0, w1, start, replay):
     """Through zero rate under 20000 deg/s^3 the held current cannot follow the friction's flip (its
     acceleration drops by ~2 T_S / J within ~0.2 ms: a jerk of ~1600 rad/s^3).  The held arc stops short of
     the flip, the jerk limit takes the acceleration down to where the current-limited acceleration falls at
-    the jerk limit on the foot of the drop, and the current is held on from there.  Not derived: the OCP of
-    the same request (which went there before, 2-7 s) must not be faster, and is slower by less than one
-    interval (measured 0.28-0.76 h on four requests: it has to place the descent on its grid); the hand
-    current stays within the limit at every node; the FMU flies ``v_ff`` through the flip."""
+    the jerk limit on the foot of the drop, and the current is held on from there.  Where the rise reaches
+    the current limit near zero rate, the descent starts there or on the rise itself (a request from the
+    random-start bench, -65 -> 235 deg/s, held the current through the flip at 1615 rad/s^3 and went to the
+    OCP, 4.8 s).  Not derived: the OCP of the same request (where those went before, 2-7 s) must not be
+    faster, and is slower by less than one interval (measured 0.26-0.76 h on seven requests: it has to
+    place the descent on its grid); the hand current stays within the limit at every node; the FMU flies
+    ``v_ff`` through the flip."""
+    from ratetable.profiles.closed_form import Piece, jerk_limited_pieces
+    from ratetable.profiles.generate import _start_state
+
+    pieces = jerk_limited_pieces(plant, Limits.from_plant(plant, j_max=20000 * DEG),
+                                 _start_state(plant, 0.0, w0)[0], w1)
+    # the descent from the rise: a second polynomial piece right after it; else a held arc comes between
+    assert isinstance(pieces[1], Piece) == (start == "rise"), [type(q).__name__ for q in pieces]
     lim = Limits.from_plant(plant, j_max=20000 * DEG)
     res = min_time(plant, w0, w1, lim, warm=False)
     prof = res.profile

@@ -612,15 +612,23 @@ class _Flight:
         # far beyond any reach of w1 (a_up: the slowest rate's best acceleration)
         self.t_stop = 4.0 * abs(w1 - self.w0) / self.a_up + 100 * tau_e if self.a_up > 0 else 0.0
 
-    def _round_the_flip(self, t_p: float, x_p):
+    def _round_the_flip(self, t_p: float, x_p, rise: Piece | None = None):
         """Under the jerk limit ``j_lim``, round the friction's flip at zero rate with the current held: from
         ``(t_p, x_p)`` (the arc's state where its rate entered the flip's zone) the held current on to ``t_a``,
         then ``j = -s j_lim`` until the rate reaches ``w_m``, where the current-limited acceleration ``A(w)``
         (``s accel(phi, w, I)``) falls at ``(1 - ROUND_MARGIN) j_lim`` per second on the foot of its drop past
         zero, with ``a = A(w_m)`` there: the largest acceleration under ``A`` whose jerk stays within the limit
-        (``A`` drops at the flip faster than ``j_lim``; before and after it changes slower).  ``t_a`` is the root of that
-        condition.  Returns ``(pieces, t_m, x_m)`` to go on holding the current from, or None.  Not derived:
-        checked against the OCP (tests/profiles/test_closed_form.py)."""
+        (``A`` drops at the flip faster than ``j_lim``; before and after it changes slower).  ``t_a`` is the
+        root of that condition.
+
+        ``rise``: the jerk-limited rise (a :class:`Piece` ending at ``t_p``) when it reached the current limit
+        inside the zone.  Where the descent must start before ``t_p`` (it lands above ``A(w_m)`` from there,
+        or the rate has passed zero already), ``t_a`` is on the rise, which it cuts.
+
+        Returns ``(pieces, t_m, x_m, cut)`` to go on holding the current from ``(t_m, x_m)``: ``pieces`` follow
+        the arc that ended at ``t_p``, or with ``cut`` they replace ``rise`` (the first is the rise up to
+        ``t_a``); None when it cannot be built.  Not derived: checked against the OCP
+        (tests/profiles/test_closed_form.py)."""
         plant, s, I, J = self.plant, self.s, self.I, self.j_lim
 
         def a_cur(w):
@@ -637,7 +645,7 @@ class _Flight:
         rate = np.gradient(A, s * wz) * A
         steep = np.flatnonzero(rate[k_top:k_min + 1] <= -J)
         if not steep.size:
-            return [], t_p, np.asarray(x_p, float)  # the flip is within the jerk limit: hold on through it
+            return [], t_p, np.asarray(x_p, float), False  # the flip is within the jerk limit: hold on through it
         # the crossing of -J (1 - ROUND_MARGIN) between that grid rate and the next, on a finer grid
         k = k_top + int(steep[-1])
         uf = np.linspace(s * wz[max(k - 1, 0)], s * wz[min(k + 2, wz.size - 1)], 2001)
@@ -648,23 +656,19 @@ class _Flight:
             return None
         q = int(cross[-1])
         w_m = float(s * (uf[q] - rf[q] * (uf[q + 1] - uf[q]) / (rf[q + 1] - rf[q])))
+        if s * x_p[1] >= s * w_m:
+            return [], t_p, np.asarray(x_p, float), False  # past the drop already: hold on
 
-        # the held current on towards zero rate (fine steps: the flip's zone), where the descent starts
-        tg, xg, k = _fly(plant, x_p, t_p, self.held_step, None, I, self.V, lambda xs, a, j, sv: s * xs[1] >= 0,
-                         self.t_stop)
-        if k is None:
-            return None
-        held = Flown(t_p, float(tg[k]), tg[:k + 1], xg[:, :k + 1], plant, None, I, self.V)
-
-        def descent(t_a):
-            phi_a, w_a, a_a, _j = (float(z[0]) for z in held.at(np.array([t_a])))
+        def descent(state):
+            phi_a, w_a, a_a, _j = (float(np.asarray(z).ravel()[0]) for z in state)
             disc = a_a * a_a - 2.0 * J * s * (w_m - w_a)
             if disc < 0:
                 return None  # the acceleration would reach zero before the rate reaches w_m
             return phi_a, w_a, a_a, (s * a_a - math.sqrt(disc)) / J
 
-        def g(t_a):
-            d = descent(t_a)
+        def landing(state):
+            # how far the descent from ``state`` lands above the current-limited acceleration at w_m
+            d = descent(state)
             if d is None:
                 return -math.inf
             phi_a, w_a, a_a, tau = d
@@ -672,15 +676,36 @@ class _Flight:
             phi_m = phi_a + tau * (w_a + tau * (a_a / 2 - s * J * tau / 6))
             return s * (a_m - float(plant.accel(np.array([phi_m, w_m, I]), plant.p)))
 
-        if not (g(t_p) < 0 < g(float(tg[k]))):
+        def down_from(t_a, state):
+            phi_a, w_a, a_a, tau = descent(state)
+            down = Piece(t_a, t_a + tau, phi_a, (w_a, a_a, -s * J / 2))
+            return down, t_a + tau, np.array([down.end()[0], w_m, I])
+
+        here = landing((x_p[0], x_p[1], float(plant.accel(np.array([x_p[0], x_p[1], I]), plant.p)), 0.0))
+        if s * x_p[1] < 0 and here < 0:
+            # the held current on towards zero rate (fine steps: the flip's zone), where the descent starts
+            tg, xg, k = _fly(plant, x_p, t_p, self.held_step, None, I, self.V,
+                             lambda xs, a, j, sv: s * xs[1] >= 0, self.t_stop)
+            if k is None:
+                return None
+            held = Flown(t_p, float(tg[k]), tg[:k + 1], xg[:, :k + 1], plant, None, I, self.V)
+            g = lambda t_a: landing(held.at(np.array([t_a])))  # noqa: E731
+            if not g(float(tg[k])) > 0:
+                return None
+            t_a = _bracketed_root(g, t_p, float(tg[k]))
+            m = int(np.searchsorted(tg[:k + 1], t_a, side="right"))
+            bridge = Flown(t_p, t_a, tg[:m], xg[:, :m], plant, None, I, self.V)
+            down, t_m, x_m = down_from(t_a, held.at(np.array([t_a])))
+            return [bridge, down], t_m, x_m, False
+        if rise is None or not here > 0:
             return None
-        t_a = _bracketed_root(g, t_p, float(tg[k]))
-        phi_a, w_a, a_a, tau = descent(t_a)
-        m = int(np.searchsorted(tg[:k + 1], t_a, side="right"))
-        bridge = Flown(t_p, t_a, tg[:m], xg[:, :m], plant, None, I, self.V)
-        down = Piece(t_a, t_a + tau, phi_a, (w_a, a_a, -s * J / 2))
-        phi_m, _w = down.end()
-        return [bridge, down], t_a + tau, np.array([phi_m, w_m, I])
+        # the descent starts on the rise, before it reaches the current limit
+        g = lambda t_a: landing(rise.at(np.array([t_a])))  # noqa: E731
+        if not g(rise.t0) < 0:
+            return None
+        t_a = _bracketed_root(g, rise.t0, t_p)
+        down, t_m, x_m = down_from(t_a, rise.at(np.array([t_a])))
+        return [Piece(rise.t0, t_a, rise.phi0, rise.c), down], t_m, x_m, True
 
     def held_step(self, x) -> float:
         h = HELD_PER_TAU * self.tau_e
@@ -722,7 +747,7 @@ class _Flight:
                     went = self._round_the_flip(float(tg[k]), xg[:, k])
                     if went is None:
                         return None
-                    pieces += went[0]
+                    pieces += went[0]  # (no rise given: never a cut)
                     t, x = went[1], went[2]
                     continue
             else:
@@ -866,8 +891,8 @@ def jerk_limited_pieces(plant: SymbolicPlant, limits: Limits, x0, w1: float) -> 
     # back-EMF and the amplifier's fold-back leave less than the rise's voltage: then v = V until the current
     # reaches its limit, and on as for the bang-bang)
     ends = []
-    for q, exc in enumerate(excess(ts_grid[k])):
-        if exc[0] > 0 and excess(ts_grid[k - 1])[q][0] <= 0:
+    for q, exc in enumerate((ci, cv)):
+        if exc[k] > 0 and exc[k - 1] <= 0:
             ends.append((_bracketed_root(lambda t, q=q: float(excess(t)[q][0]), ts_grid[k - 1], ts_grid[k]), q))
     if not ends:
         return None
@@ -877,10 +902,19 @@ def jerk_limited_pieces(plant: SymbolicPlant, limits: Limits, x0, w1: float) -> 
         return None  # w1 reached before the current binds: not this case (the S-curve's)
     rise = Piece(0.0, t1, phi0, rise.c)
     i_1 = I if by == 0 else float(inverse_dynamics(plant, *rise.at(np.array([t1]))).i[0])
-    arcs = fl.arcs(t1, np.array([phi1, w_1, i_1]), by == 0, False)
+    pieces, t_go, x_go = [rise], t1, np.array([phi1, w_1, i_1])
+    if by == 0 and fl.scales and abs(w_1) <= fl.zone:
+        # the rise reached the current limit inside the friction's flip zone: round the flip from there
+        # (or from the rise, before it reached the limit)
+        went = fl._round_the_flip(t1, x_go, rise)
+        if went is None:
+            return None
+        got, t_go, x_go, cut = went
+        pieces = got if cut else pieces + got
+    arcs = fl.arcs(t_go, x_go, by == 0, False)
     if arcs is None:
         return None
-    pieces = [rise] + arcs
+    pieces = pieces + arcs
 
     def g(q):
         _phi, w, a, _j = _Flight.state_at(pieces, q)
@@ -889,7 +923,7 @@ def jerk_limited_pieces(plant: SymbolicPlant, limits: Limits, x0, w1: float) -> 
     t_reach = pieces[-1].t1
     try:
         g_hi = g(t_reach)
-        if not g(t1) < 0:
+        if not g(t_go) < 0:
             return None
         ts = _switch(g, t_reach, g_hi, abs(_Flight.state_at(pieces, t_reach)[2]))
     except ValueError:
