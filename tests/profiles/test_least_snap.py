@@ -165,3 +165,29 @@ def test_it_refuses_what_no_motion_can_do(plant, lim):
     """A change the current limit cannot make in the time: every QP is infeasible, so None (the caller's
     lower bound refuses such a request before)."""
     assert least_snap_pieces(plant, lim, (0.0, 0.0, 0.0, 0.0), (300 * DEG, 0.0, 0.0), 0.15) is None
+
+
+def test_under_a_jerk_limit_through_zero_rate_the_rounds_settle(plant, P, replay):
+    """265 -> -242.5 deg/s in 0.571 s under 20000 deg/s^3, from the random-start bench: with the flip's check
+    points still following the zero crossing after the nodes were kept, the rounds stalled at a change of
+    2.6e-5 of the acceleration peak (above ``A_TOL``) and the OCP took it, 84 s.  With every check point kept
+    once settled, the least-snap motion: within the current and jerk limits (hand inverse at the nodes and
+    densely), at the end values, above the unconstrained quintic's cost (a relaxation), flown by the FMU."""
+    lim = Limits.from_plant(plant, j_max=20000 * DEG)
+    w0, w1, T = 264.944 * DEG, -242.5 * DEG, 0.5707
+    res = min_jerk(plant, w0, w1, T, lim)
+    prof = res.profile
+    assert prof.meta["method"] == LEAST_SNAP and not res.ocp
+    (spl,) = least_snap_pieces(plant, lim, (0.0, w0, 0.0, 0.0), (w1, 0.0, 0.0), T)
+    assert spl.cost() > 720 * (w1 - w0) ** 2 / T**5
+    t = np.linspace(0.0, T, 11417)  # 0.05 ms
+    ph, w, a, j = spl.at(t)
+    i_d, v_d = hand_inverse(P, ph, w, a, j)
+    assert np.max(np.abs(i_d)) <= lim.i_max * (1 + 1e-5) and np.max(np.abs(v_d)) <= lim.v_max
+    assert np.max(np.abs(j)) <= lim.j_max * (1 + 1e-6)
+    i_n = hand_inverse(P, prof.phi_ref, prof.w_ref, prof.a_ref, 0.0)[0]
+    assert lim.i_max * (1 - 1e-3) <= np.max(np.abs(i_n)) <= lim.i_max * (1 + 1e-6)  # the current binds
+    assert prof.w_ref[-1] == pytest.approx(w1, abs=1e-12 * abs(w1 - w0)) and abs(prof.a_ref[-1]) < 1e-8
+    x0 = [0.0, w0, float(steady_state(plant, w0, 0.0).i[0])]
+    rp = replay(prof, x0, t_eval=prof.t)
+    assert np.max(np.abs(rp.x[1] - prof.w_ref)) < 1e-5 * abs(w1 - w0)

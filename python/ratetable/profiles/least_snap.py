@@ -32,8 +32,8 @@ posed on the motion alone:
   plateau under the largest current-limited acceleration when steady to steady, else from the quintic): the
   limits depend on them weakly (friction, cogging, back-EMF), and ``a``, ``j``, the variables they bind,
   enter exactly or linearised.  Rows far from their bound are left out (:data:`NEAR`) and added back when a
-  solution breaks one; once a round moves the acceleration by less than :data:`SETTLED`, the nodes among the
-  check points stay where they are (only the flip's points follow the crossing).
+  solution breaks one; once a round moves the acceleration by less than :data:`SETTLED`, the check points
+  stay where they are (the nodes and the flip's points round the zero crossing).
 * **Each QP** (identity Hessian, dense rows) is solved by DAQP (CasADi's ``daqp`` conic, a dual active-set
   method).  The iteration stops when the acceleration at the check points moves less than :data:`A_TOL`
   of its peak (2-3 rounds of 1-4 QPs each on the requests measured; 0.03-0.13 s per request).
@@ -74,7 +74,7 @@ MARGIN = 1e-5
 #: A row enters the QP when the motion it was linearised on is within this fraction of its bound's scale.
 NEAR = 0.3
 #: Convergence: the largest change of the acceleration at the check points, relative to its peak; and the
-#: change below which the nodes among the check points are kept where they are for the later rounds.
+#: change below which the check points are kept where they are for the later rounds.
 A_TOL = 1e-5
 SETTLED = 1e-3
 #: Of the rows near their bound, those at one check point in THIN enter a round's first QP; a row its
@@ -263,12 +263,12 @@ def _nearest(rows: _Rows, carried: list[tuple[int, float]]) -> np.ndarray:
     return mark
 
 
-def check_points(plant: SymbolicPlant, limits: Limits, spl, nodes: np.ndarray | None = None) -> np.ndarray:
-    """Where the QP's rows are: the motion's nodes (:func:`~ratetable.profiles.closed_form.motion_nodes`, or
-    ``nodes``), and where the rate crosses zero, :data:`FLIP_POINTS` rates each side, log-spaced from 1/20 of
-    the smallest low-speed friction scale to :data:`~ratetable.profiles.closed_form.FLIP_ZONE` times the
-    largest (the friction's flip, 2 T_C in tens of microseconds, between two nodes otherwise)."""
-    t = motion_nodes(plant, limits, [spl])[0] if nodes is None else nodes
+def check_points(plant: SymbolicPlant, limits: Limits, spl) -> np.ndarray:
+    """Where the QP's rows are: the motion's nodes (:func:`~ratetable.profiles.closed_form.motion_nodes`), and
+    where the rate crosses zero, :data:`FLIP_POINTS` rates each side, log-spaced from 1/20 of the smallest
+    low-speed friction scale to :data:`~ratetable.profiles.closed_form.FLIP_ZONE` times the largest (the
+    friction's flip, 2 T_C in tens of microseconds, between two nodes otherwise)."""
+    t = motion_nodes(plant, limits, [spl])[0]
     scales = [plant.param(n) for n in LOW_SPEED_SCALES if n in plant.p_names]
     if not scales:
         return t
@@ -322,9 +322,9 @@ def least_snap_pieces(plant: SymbolicPlant, limits: Limits, start, end, T: float
     s = np.diff(pieces_at(first, knots)[3]) / h
     cur = SnapSpline.from_snaps(knots, z0, s)
     carried: list[tuple[int, float]] = []
-    nodes = None
+    points = None
     for _ in range(MAX_ROUNDS):
-        rows = _rows(plant, limits, cur, check_points(plant, limits, cur, nodes))
+        rows = _rows(plant, limits, cur, check_points(plant, limits, cur) if points is None else points)
         if not all(np.all(np.isfinite(c)) for c in (rows.ka, rows.kj, rows.sc)) or np.isnan(rows.lo).any() \
                 or np.isnan(rows.hi).any():
             return None
@@ -351,9 +351,11 @@ def least_snap_pieces(plant: SymbolicPlant, limits: Limits, start, end, T: float
         change = np.max(np.abs(a_new - a_old)) / max(1.0, float(np.max(np.abs(a_new))))
         if change <= A_TOL:
             return [cur]
-        if nodes is None and change <= SETTLED:
-            # the nodes from now on where they are: they follow the motion's rate, and moved, they moved the
-            # optimum by up to 1.5e-4 of the acceleration peak round after round (measured under a jerk limit)
-            nodes = motion_nodes(plant, limits, [cur])[0]
+        if points is None and change <= SETTLED:
+            # the check points from now on where they are: they follow the motion's rate (the nodes) and its
+            # zero crossing (the flip's points), and moved, they moved the optimum by up to 1.5e-4 of the
+            # acceleration peak round after round (measured under a jerk limit, the nodes alone; with the
+            # flip's points still following, a request stalled at 2.6e-5, above A_TOL, and went to the OCP)
+            points = check_points(plant, limits, cur)
     return None
 
