@@ -20,7 +20,9 @@ function (:func:`_inverse_function`, kept as the reference; equal bit for
 bit, tests/profiles/test_maps.py), with most columns done after 2-3
 iterations instead of 40 (1.7x faster over 800 columns measured: the start,
 the current's Newton and its rate, is now most of the cost).  Below
-:data:`UNROLLED_BELOW` columns the unrolled function runs itself (one call).
+:data:`UNROLLED_BELOW` columns the unrolled function runs itself (one call),
+and it finishes the slow tail once fewer columns than that are left (columns
+near the amplifier's asymptote, which used all 40 iterations one call each).
 
 Evaluation
 ----------

@@ -53,7 +53,8 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from ratetable.profiles.closed_form import FLIP_ZONE, motion_nodes, pieces_at, plateau_pieces, quintic_pieces
+from ratetable.profiles.closed_form import (FLIP_ZONE, LIMIT_RTOL, motion_nodes, pieces_at, plateau_pieces,
+                                              quintic_pieces)
 from ratetable.profiles.flip import LOW_SPEED_SCALES
 from ratetable.profiles.inverse import _inverse_setup, mapped
 from ratetable.profiles.limits import Limits, current_limited_acceleration
@@ -84,6 +85,9 @@ THIN = 4
 #: Most QPs per round (rows added), and the tolerance of a row (of its scale).
 MAX_ADDS = 12
 ROW_TOL = 1e-9
+#: The first families of rows (:func:`_rows`): the current's and the voltage's upper and lower bounds, which
+#: depend on the state and are tightened by :data:`MARGIN`; the kinematic limits' follow.
+STATE_FAMILIES = 4
 #: Check points per side of a zero crossing of the rate (:func:`check_points`).
 FLIP_POINTS = 24
 #: Most fixed-point rounds (each one QP, or a few when a solution breaks a row left out).
@@ -150,22 +154,26 @@ def _row_function(f_v: ca.Function, accel: ca.Function, n_p: int) -> ca.Function
     """``rows(phi, w, a, j, p, i_lim, v_lim)``: the current's and the voltage's rows at one check point.
 
     Outputs: ``a_hi, a_lo`` (the acceleration at ``+-i_lim``); ``c_a, c_j, c_0`` (``di`` linear in ``a, j``);
-    ``h_a, h_0`` and ``l_a, l_0`` (what the amplifier gives at ``+v_lim`` and ``-v_lim``, linear in ``a``).
+    ``h_a, h_0`` and ``l_a, l_0`` (what the amplifier gives at ``+v_lim`` and ``-v_lim``, linear in ``a``);
+    and each one's derivative in the rate: ``a_hi_w, a_lo_w, c_w, h_w, l_w``.
     """
     # the current a motion needs and its rate, as the inverse dynamics has them (the same expressions)
     phi, w, a, j, p, i, _acc, di, _v, _res, _dres = _inverse_setup(f_v, accel, n_p)
     i_lim, v_lim = ca.SX.sym("i_lim"), ca.SX.sym("v_lim")
     x = ca.vertcat(phi, w, i)
     c_a, c_j = ca.jacobian(di, a), ca.jacobian(di, j)
-    out = [accel(ca.vertcat(phi, w, i_lim), p), accel(ca.vertcat(phi, w, -i_lim), p), c_a, c_j,
-           di - c_a * a - c_j * j]
+    a_hi, a_lo = accel(ca.vertcat(phi, w, i_lim), p), accel(ca.vertcat(phi, w, -i_lim), p)
+    out = [a_hi, a_lo, c_a, c_j, di - c_a * a - c_j * j]
+    rates = [ca.jacobian(a_hi, w), ca.jacobian(a_lo, w), ca.jacobian(di, w)]
     for v in (v_lim, -v_lim):
         lim = f_v(x, v, p)[2]
         d_a = ca.jacobian(lim, a)
         out += [d_a, lim - d_a * a]
-    return ca.Function("least_snap_rows", [phi, w, a, j, p, i_lim, v_lim], out,
+        rates.append(ca.jacobian(lim, w))
+    return ca.Function("least_snap_rows", [phi, w, a, j, p, i_lim, v_lim], out + rates,
                        ["phi", "w", "a", "j", "p", "i_lim", "v_lim"],
-                       ["a_hi", "a_lo", "c_a", "c_j", "c_0", "h_a", "h_0", "l_a", "l_0"])
+                       ["a_hi", "a_lo", "c_a", "c_j", "c_0", "h_a", "h_0", "l_a", "l_0",
+                        "a_hi_w", "a_lo_w", "c_w", "h_w", "l_w"])
 
 
 @functools.lru_cache(maxsize=32)
@@ -226,22 +234,27 @@ class _Rows:
         return A, self.lo[sel] - off, self.hi[sel] - off
 
 
-def _rows(plant: SymbolicPlant, limits: Limits, spl, t: np.ndarray) -> _Rows:
-    """The limits at the check points ``t``, linear in ``a, j`` at the angle and rate of the motion ``spl``."""
+def _rows(plant: SymbolicPlant, limits: Limits, spl, t: np.ndarray, margin: float = MARGIN) -> _Rows:
+    """The limits at the check points ``t`` (the current's and voltage's tightened by ``margin``), linear in
+    ``w, a, j`` at the rate and acceleration of the motion ``spl``, at its angle."""
     ph, w, a, j = spl.at(t)
     n = t.size
     fn = mapped(_row_function(plant.f_v, plant.accel, len(plant.p)), n)  # padded to few map sizes inside
-    i_lim, v_lim = limits.i_max * (1 - MARGIN), limits.v_max * (1 - MARGIN)
+    i_lim, v_lim = limits.i_max * (1 - margin), limits.v_max * (1 - margin)
     cols = [z[None, :] for z in (ph, w, a, j)]
-    a_hi, a_lo, c_a, c_j, c_0, h_a, h_0, l_a, l_0 = (np.asarray(o).ravel()[:n] for o in
-                                                     fn(*cols, plant.p, i_lim, v_lim))
+    (a_hi, a_lo, c_a, c_j, c_0, h_a, h_0, l_a, l_0,
+     a_hi_w, a_lo_w, c_w, h_w, l_w) = (np.asarray(o).ravel()[:n] for o in fn(*cols, plant.p, i_lim, v_lim))
     zero, one, inf = np.zeros(n), np.ones(n), np.full(n, np.inf)
+    sc_a = 0.5 * (a_hi - a_lo)
     sc_v = 0.5 * np.abs(h_0 + h_a * a - (l_0 + l_a * a))
+    # linear in w, a, j at the motion's rate (w's part: the bound's change with the rate, which near the
+    # friction's flip is steep enough that, held at the previous motion's rate, the rounds cycled):
     # current: a_lo <= a <= a_hi; voltage: the current's rate di = c_0 + c_a a + c_j j within what the
     # amplifier gives at +-v_lim, d_0 + d_a a
-    fams = [(zero, one, zero, a_lo, a_hi, 0.5 * (a_hi - a_lo)),
-            (zero, c_a - h_a, c_j, -inf, h_0 - c_0, sc_v),
-            (zero, c_a - l_a, c_j, l_0 - c_0, inf, sc_v)]
+    fams = [(-a_hi_w, one, zero, -inf, a_hi - a_hi_w * w, sc_a),
+            (-a_lo_w, one, zero, a_lo - a_lo_w * w, inf, sc_a),
+            (c_w - h_w, c_a - h_a, c_j, -inf, h_0 - c_0 + (c_w - h_w) * w, sc_v),
+            (c_w - l_w, c_a - l_a, c_j, l_0 - c_0 + (c_w - l_w) * w, inf, sc_v)]
     for lim, kw, ka, kj in ((limits.a_max, zero, one, zero), (limits.j_max, zero, zero, one),
                             (limits.w_max, one, zero, zero)):
         if math.isfinite(lim):
@@ -350,7 +363,21 @@ def least_snap_pieces(plant: SymbolicPlant, limits: Limits, start, end, T: float
         cur = new
         change = np.max(np.abs(a_new - a_old)) / max(1.0, float(np.max(np.abs(a_new))))
         if change <= A_TOL:
-            return [cur]
+            # settled: the rows between the check points, on this motion itself; where it bulges there
+            # through half the margin (near the friction's flip, where the limits change fastest with the
+            # rate), those midpoints become check points and the rounds go on (measured: -256 -> 254.5 deg/s
+            # in 0.55 s had 9.000012 A between two of the flip's points, and took the OCP, 10 s)
+            tm = 0.5 * (rows.t[1:] + rows.t[:-1])
+            mid = _rows(plant, limits, cur, tm, 0.5 * MARGIN)
+            g = mid.values(cur)
+            # the kinematic limits (not tightened): a bulge within a tenth of the final check's tolerance
+            tol = np.where(mid.kind < STATE_FAMILIES, ROW_TOL, 0.1 * LIMIT_RTOL) * mid.sc
+            bulge = (g > mid.hi + tol) | (g < mid.lo - tol)
+            if not bulge.any():
+                return [cur]
+            points = np.union1d(rows.t, tm[np.unique(mid.at[bulge])])
+            carried += [(int(k), float(tc)) for k, tc in zip(mid.kind[bulge], mid.t[mid.at[bulge]])]
+            continue
         if points is None and change <= SETTLED:
             # the check points from now on where they are: they follow the motion's rate (the nodes) and its
             # zero crossing (the flip's points), and moved, they moved the optimum by up to 1.5e-4 of the
