@@ -167,23 +167,27 @@ def test_it_refuses_what_no_motion_can_do(plant, lim):
     assert least_snap_pieces(plant, lim, (0.0, 0.0, 0.0, 0.0), (300 * DEG, 0.0, 0.0), 0.15) is None
 
 
-def test_under_a_jerk_limit_through_zero_rate_the_rounds_settle(plant, P, replay):
-    """265 -> -242.5 deg/s in 0.571 s under 20000 deg/s^3, from the random-start bench: with the flip's check
-    points still following the zero crossing after the nodes were kept, the rounds stalled at a change of
-    2.6e-5 of the acceleration peak (above ``A_TOL``) and the OCP took it, 84 s.  With every check point kept
-    once settled, the least-snap motion: within the current and jerk limits (hand inverse at the nodes and
-    densely), at the end values, above the unconstrained quintic's cost (a relaxation), flown by the FMU."""
-    lim = Limits.from_plant(plant, j_max=20000 * DEG)
-    w0, w1, T = 264.944 * DEG, -242.5 * DEG, 0.5707
+@pytest.mark.parametrize("j_max, w0, w1, T", [(20000 * DEG, 264.944 * DEG, -242.5 * DEG, 0.5707),
+                                               (np.inf, -256.165 * DEG, 254.543 * DEG, 0.54996)])
+def test_through_zero_rate_the_rounds_settle_within_the_limits_between_check_points(plant, P, replay, j_max, w0,
+                                                                                      w1, T):
+    """Two requests through zero rate from the random-start bench.  Under 20000 deg/s^3, 265 -> -242.5 deg/s
+    in 0.571 s: the rounds stalled at a change of 2.6e-5 of the acceleration peak (above ``A_TOL``) and the
+    OCP took it, 84 s; now the stall ends the rounds.  Under the default limits, -256 -> 254.5 deg/s in
+    0.55 s: with every check point kept once settled (a mend tried for the first) the motion had 9.000012 A
+    between two of the flip's check points and went to the OCP, 10 s.  The least-snap motion: within the
+    current (hand inverse densely, 0.05 ms, to the final check's 1e-6) and the jerk limit, at the end values,
+    above the unconstrained quintic's cost (a relaxation), flown by the FMU."""
+    lim = Limits.from_plant(plant, j_max=j_max)
     res = min_jerk(plant, w0, w1, T, lim)
     prof = res.profile
     assert prof.meta["method"] == LEAST_SNAP and not res.ocp
     (spl,) = least_snap_pieces(plant, lim, (0.0, w0, 0.0, 0.0), (w1, 0.0, 0.0), T)
     assert spl.cost() > 720 * (w1 - w0) ** 2 / T**5
-    t = np.linspace(0.0, T, 11417)  # 0.05 ms
+    t = np.linspace(0.0, T, int(T / 5e-5) + 1)
     ph, w, a, j = spl.at(t)
     i_d, v_d = hand_inverse(P, ph, w, a, j)
-    assert np.max(np.abs(i_d)) <= lim.i_max * (1 + 1e-5) and np.max(np.abs(v_d)) <= lim.v_max
+    assert np.max(np.abs(i_d)) <= lim.i_max * (1 + 1e-6) and np.max(np.abs(v_d)) <= lim.v_max
     assert np.max(np.abs(j)) <= lim.j_max * (1 + 1e-6)
     i_n = hand_inverse(P, prof.phi_ref, prof.w_ref, prof.a_ref, 0.0)[0]
     assert lim.i_max * (1 - 1e-3) <= np.max(np.abs(i_n)) <= lim.i_max * (1 + 1e-6)  # the current binds

@@ -32,11 +32,12 @@ posed on the motion alone:
   plateau under the largest current-limited acceleration when steady to steady, else from the quintic): the
   limits depend on them weakly (friction, cogging, back-EMF), and ``a``, ``j``, the variables they bind,
   enter exactly or linearised.  Rows far from their bound are left out (:data:`NEAR`) and added back when a
-  solution breaks one; once a round moves the acceleration by less than :data:`SETTLED`, the check points
-  stay where they are (the nodes and the flip's points round the zero crossing).
+  solution breaks one; once a round moves the acceleration by less than :data:`SETTLED`, the nodes among the
+  check points stay where they are (only the flip's points follow the crossing).
 * **Each QP** (identity Hessian, dense rows) is solved by DAQP (CasADi's ``daqp`` conic, a dual active-set
   method).  The iteration stops when the acceleration at the check points moves less than :data:`A_TOL`
-  of its peak (2-3 rounds of 1-4 QPs each on the requests measured; 0.03-0.13 s per request).
+  of its peak (2-3 rounds of 1-4 QPs each on the requests measured; 0.03-0.13 s per request), or stalls
+  below :data:`STALL`.
 
 The result is one :class:`SnapSpline` piece; :func:`~ratetable.profiles.closed_form.closed_form_profile`
 then gives its voltage by the real model's inverse dynamics and checks every limit along the motion, as
@@ -53,8 +54,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from ratetable.profiles.closed_form import (FLIP_ZONE, LIMIT_RTOL, motion_nodes, pieces_at, plateau_pieces,
-                                              quintic_pieces)
+from ratetable.profiles.closed_form import FLIP_ZONE, motion_nodes, pieces_at, plateau_pieces, quintic_pieces
 from ratetable.profiles.flip import LOW_SPEED_SCALES
 from ratetable.profiles.inverse import _inverse_setup, mapped
 from ratetable.profiles.limits import Limits, current_limited_acceleration
@@ -75,9 +75,14 @@ MARGIN = 1e-5
 #: A row enters the QP when the motion it was linearised on is within this fraction of its bound's scale.
 NEAR = 0.3
 #: Convergence: the largest change of the acceleration at the check points, relative to its peak; and the
-#: change below which the check points are kept where they are for the later rounds.
+#: change below which the nodes among the check points are kept where they are for the later rounds.
 A_TOL = 1e-5
 SETTLED = 1e-3
+#: A round whose change is below this and less than halves the last one has stalled: the rounds stop there
+#: (the flip's check points follow the zero crossing, and near it the rows change steeply with the rate:
+#: 265 -> -242.5 deg/s in 0.571 s under a jerk limit stalled at 2.6e-5 of the peak and went to the OCP, 84 s;
+#: held fixed instead, or linearised in the rate, other requests cycled or broke the current between points).
+STALL = 1e-4
 #: Of the rows near their bound, those at one check point in THIN enter a round's first QP; a row its
 #: solution breaks is added (and carried to the next rounds).  Fewer rows than unknowns' worth on the arc
 #: where the current is held (measured on six requests: 0.16 against 0.23 s mean with every row).
@@ -85,9 +90,6 @@ THIN = 4
 #: Most QPs per round (rows added), and the tolerance of a row (of its scale).
 MAX_ADDS = 12
 ROW_TOL = 1e-9
-#: The first families of rows (:func:`_rows`): the current's and the voltage's upper and lower bounds, which
-#: depend on the state and are tightened by :data:`MARGIN`; the kinematic limits' follow.
-STATE_FAMILIES = 4
 #: Check points per side of a zero crossing of the rate (:func:`check_points`).
 FLIP_POINTS = 24
 #: Most fixed-point rounds (each one QP, or a few when a solution breaks a row left out).
@@ -154,26 +156,22 @@ def _row_function(f_v: ca.Function, accel: ca.Function, n_p: int) -> ca.Function
     """``rows(phi, w, a, j, p, i_lim, v_lim)``: the current's and the voltage's rows at one check point.
 
     Outputs: ``a_hi, a_lo`` (the acceleration at ``+-i_lim``); ``c_a, c_j, c_0`` (``di`` linear in ``a, j``);
-    ``h_a, h_0`` and ``l_a, l_0`` (what the amplifier gives at ``+v_lim`` and ``-v_lim``, linear in ``a``);
-    and each one's derivative in the rate: ``a_hi_w, a_lo_w, c_w, h_w, l_w``.
+    ``h_a, h_0`` and ``l_a, l_0`` (what the amplifier gives at ``+v_lim`` and ``-v_lim``, linear in ``a``).
     """
     # the current a motion needs and its rate, as the inverse dynamics has them (the same expressions)
     phi, w, a, j, p, i, _acc, di, _v, _res, _dres = _inverse_setup(f_v, accel, n_p)
     i_lim, v_lim = ca.SX.sym("i_lim"), ca.SX.sym("v_lim")
     x = ca.vertcat(phi, w, i)
     c_a, c_j = ca.jacobian(di, a), ca.jacobian(di, j)
-    a_hi, a_lo = accel(ca.vertcat(phi, w, i_lim), p), accel(ca.vertcat(phi, w, -i_lim), p)
-    out = [a_hi, a_lo, c_a, c_j, di - c_a * a - c_j * j]
-    rates = [ca.jacobian(a_hi, w), ca.jacobian(a_lo, w), ca.jacobian(di, w)]
+    out = [accel(ca.vertcat(phi, w, i_lim), p), accel(ca.vertcat(phi, w, -i_lim), p), c_a, c_j,
+           di - c_a * a - c_j * j]
     for v in (v_lim, -v_lim):
         lim = f_v(x, v, p)[2]
         d_a = ca.jacobian(lim, a)
         out += [d_a, lim - d_a * a]
-        rates.append(ca.jacobian(lim, w))
-    return ca.Function("least_snap_rows", [phi, w, a, j, p, i_lim, v_lim], out + rates,
+    return ca.Function("least_snap_rows", [phi, w, a, j, p, i_lim, v_lim], out,
                        ["phi", "w", "a", "j", "p", "i_lim", "v_lim"],
-                       ["a_hi", "a_lo", "c_a", "c_j", "c_0", "h_a", "h_0", "l_a", "l_0",
-                        "a_hi_w", "a_lo_w", "c_w", "h_w", "l_w"])
+                       ["a_hi", "a_lo", "c_a", "c_j", "c_0", "h_a", "h_0", "l_a", "l_0"])
 
 
 @functools.lru_cache(maxsize=32)
@@ -234,27 +232,22 @@ class _Rows:
         return A, self.lo[sel] - off, self.hi[sel] - off
 
 
-def _rows(plant: SymbolicPlant, limits: Limits, spl, t: np.ndarray, margin: float = MARGIN) -> _Rows:
-    """The limits at the check points ``t`` (the current's and voltage's tightened by ``margin``), linear in
-    ``w, a, j`` at the rate and acceleration of the motion ``spl``, at its angle."""
+def _rows(plant: SymbolicPlant, limits: Limits, spl, t: np.ndarray) -> _Rows:
+    """The limits at the check points ``t``, linear in ``a, j`` at the angle and rate of the motion ``spl``."""
     ph, w, a, j = spl.at(t)
     n = t.size
     fn = mapped(_row_function(plant.f_v, plant.accel, len(plant.p)), n)  # padded to few map sizes inside
-    i_lim, v_lim = limits.i_max * (1 - margin), limits.v_max * (1 - margin)
+    i_lim, v_lim = limits.i_max * (1 - MARGIN), limits.v_max * (1 - MARGIN)
     cols = [z[None, :] for z in (ph, w, a, j)]
-    (a_hi, a_lo, c_a, c_j, c_0, h_a, h_0, l_a, l_0,
-     a_hi_w, a_lo_w, c_w, h_w, l_w) = (np.asarray(o).ravel()[:n] for o in fn(*cols, plant.p, i_lim, v_lim))
+    a_hi, a_lo, c_a, c_j, c_0, h_a, h_0, l_a, l_0 = (np.asarray(o).ravel()[:n] for o in
+                                                     fn(*cols, plant.p, i_lim, v_lim))
     zero, one, inf = np.zeros(n), np.ones(n), np.full(n, np.inf)
-    sc_a = 0.5 * (a_hi - a_lo)
     sc_v = 0.5 * np.abs(h_0 + h_a * a - (l_0 + l_a * a))
-    # linear in w, a, j at the motion's rate (w's part: the bound's change with the rate, which near the
-    # friction's flip is steep enough that, held at the previous motion's rate, the rounds cycled):
     # current: a_lo <= a <= a_hi; voltage: the current's rate di = c_0 + c_a a + c_j j within what the
     # amplifier gives at +-v_lim, d_0 + d_a a
-    fams = [(-a_hi_w, one, zero, -inf, a_hi - a_hi_w * w, sc_a),
-            (-a_lo_w, one, zero, a_lo - a_lo_w * w, inf, sc_a),
-            (c_w - h_w, c_a - h_a, c_j, -inf, h_0 - c_0 + (c_w - h_w) * w, sc_v),
-            (c_w - l_w, c_a - l_a, c_j, l_0 - c_0 + (c_w - l_w) * w, inf, sc_v)]
+    fams = [(zero, one, zero, a_lo, a_hi, 0.5 * (a_hi - a_lo)),
+            (zero, c_a - h_a, c_j, -inf, h_0 - c_0, sc_v),
+            (zero, c_a - l_a, c_j, l_0 - c_0, inf, sc_v)]
     for lim, kw, ka, kj in ((limits.a_max, zero, one, zero), (limits.j_max, zero, zero, one),
                             (limits.w_max, one, zero, zero)):
         if math.isfinite(lim):
@@ -276,12 +269,12 @@ def _nearest(rows: _Rows, carried: list[tuple[int, float]]) -> np.ndarray:
     return mark
 
 
-def check_points(plant: SymbolicPlant, limits: Limits, spl) -> np.ndarray:
-    """Where the QP's rows are: the motion's nodes (:func:`~ratetable.profiles.closed_form.motion_nodes`), and
-    where the rate crosses zero, :data:`FLIP_POINTS` rates each side, log-spaced from 1/20 of the smallest
-    low-speed friction scale to :data:`~ratetable.profiles.closed_form.FLIP_ZONE` times the largest (the
-    friction's flip, 2 T_C in tens of microseconds, between two nodes otherwise)."""
-    t = motion_nodes(plant, limits, [spl])[0]
+def check_points(plant: SymbolicPlant, limits: Limits, spl, nodes: np.ndarray | None = None) -> np.ndarray:
+    """Where the QP's rows are: the motion's nodes (:func:`~ratetable.profiles.closed_form.motion_nodes`, or
+    ``nodes``), and where the rate crosses zero, :data:`FLIP_POINTS` rates each side, log-spaced from 1/20 of
+    the smallest low-speed friction scale to :data:`~ratetable.profiles.closed_form.FLIP_ZONE` times the
+    largest (the friction's flip, 2 T_C in tens of microseconds, between two nodes otherwise)."""
+    t = motion_nodes(plant, limits, [spl])[0] if nodes is None else nodes
     scales = [plant.param(n) for n in LOW_SPEED_SCALES if n in plant.p_names]
     if not scales:
         return t
@@ -335,9 +328,10 @@ def least_snap_pieces(plant: SymbolicPlant, limits: Limits, start, end, T: float
     s = np.diff(pieces_at(first, knots)[3]) / h
     cur = SnapSpline.from_snaps(knots, z0, s)
     carried: list[tuple[int, float]] = []
-    points = None
+    prev_change = None
+    nodes = None
     for _ in range(MAX_ROUNDS):
-        rows = _rows(plant, limits, cur, check_points(plant, limits, cur) if points is None else points)
+        rows = _rows(plant, limits, cur, check_points(plant, limits, cur, nodes))
         if not all(np.all(np.isfinite(c)) for c in (rows.ka, rows.kj, rows.sc)) or np.isnan(rows.lo).any() \
                 or np.isnan(rows.hi).any():
             return None
@@ -362,27 +356,13 @@ def least_snap_pieces(plant: SymbolicPlant, limits: Limits, start, end, T: float
         a_old, a_new = cur.at(rows.t)[2], new.at(rows.t)[2]
         cur = new
         change = np.max(np.abs(a_new - a_old)) / max(1.0, float(np.max(np.abs(a_new))))
-        if change <= A_TOL:
-            # settled: the rows between the check points, on this motion itself; where it bulges there
-            # through half the margin (near the friction's flip, where the limits change fastest with the
-            # rate), those midpoints become check points and the rounds go on (measured: -256 -> 254.5 deg/s
-            # in 0.55 s had 9.000012 A between two of the flip's points, and took the OCP, 10 s)
-            tm = 0.5 * (rows.t[1:] + rows.t[:-1])
-            mid = _rows(plant, limits, cur, tm, 0.5 * MARGIN)
-            g = mid.values(cur)
-            # the kinematic limits (not tightened): a bulge within a tenth of the final check's tolerance
-            tol = np.where(mid.kind < STATE_FAMILIES, ROW_TOL, 0.1 * LIMIT_RTOL) * mid.sc
-            bulge = (g > mid.hi + tol) | (g < mid.lo - tol)
-            if not bulge.any():
-                return [cur]
-            points = np.union1d(rows.t, tm[np.unique(mid.at[bulge])])
-            carried += [(int(k), float(tc)) for k, tc in zip(mid.kind[bulge], mid.t[mid.at[bulge]])]
-            continue
-        if points is None and change <= SETTLED:
-            # the check points from now on where they are: they follow the motion's rate (the nodes) and its
-            # zero crossing (the flip's points), and moved, they moved the optimum by up to 1.5e-4 of the
-            # acceleration peak round after round (measured under a jerk limit, the nodes alone; with the
-            # flip's points still following, a request stalled at 2.6e-5, above A_TOL, and went to the OCP)
-            points = check_points(plant, limits, cur)
+        if change <= A_TOL or (change <= STALL and prev_change is not None and change >= 0.5 * prev_change):
+            # settled, or stalled just above A_TOL: the check of the result decides (closed_form_profile)
+            return [cur]
+        prev_change = change
+        if nodes is None and change <= SETTLED:
+            # the nodes from now on where they are: they follow the motion's rate, and moved, they moved the
+            # optimum by up to 1.5e-4 of the acceleration peak round after round (measured under a jerk limit)
+            nodes = motion_nodes(plant, limits, [cur])[0]
     return None
 
