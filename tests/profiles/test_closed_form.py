@@ -368,10 +368,10 @@ def test_a_jerk_limited_change_through_zero_rate_goes_round_the_flip(plant, P, w
     acceleration drops by ~2 T_S / J within ~0.2 ms: a jerk of ~1600 rad/s^3).  The held arc stops short of
     the flip, the jerk limit takes the acceleration down to where the current-limited acceleration falls at
     the jerk limit on the foot of the drop, and the current is held on from there.  Where the rise reaches
-    the current limit near zero rate, the descent starts there or on the rise itself (a request from the
-    random-start bench, -65 -> 235 deg/s, held the current through the flip at 1615 rad/s^3 and went to the
-    OCP, 4.8 s).  Not derived: the OCP of the same request (where those went before, 2-7 s) must not be
-    faster, and is slower by less than one interval (measured 0.26-0.76 h on seven requests: it has to
+    the current limit near zero rate, the descent starts there or on the rise itself (a request drawn like
+    the random-start bench's, -65 -> 235 deg/s, held the current through the flip at 1615 rad/s^3 and went
+    to the OCP, 4.8 s).  Not derived: the OCP of the same request (where those went before, 2-7 s) must not
+    be faster, and is slower by less than one interval (measured 0.26-0.76 h on eleven requests: it has to
     place the descent on its grid); the hand current stays within the limit at every node; the FMU flies
     ``v_ff`` through the flip."""
     from ratetable.profiles.closed_form import Piece, jerk_limited_pieces

@@ -171,13 +171,13 @@ def test_it_refuses_what_no_motion_can_do(plant, lim):
                                                (np.inf, -256.165 * DEG, 254.543 * DEG, 0.54996)])
 def test_through_zero_rate_the_rounds_settle_within_the_limits_between_check_points(plant, P, replay, j_max, w0,
                                                                                       w1, T):
-    """Two requests through zero rate from the random-start bench.  Under 20000 deg/s^3, 265 -> -242.5 deg/s
-    in 0.571 s: the rounds stalled at a change of 2.6e-5 of the acceleration peak (above ``A_TOL``) and the
-    OCP took it, 84 s; now the stall ends the rounds.  Under the default limits, -256 -> 254.5 deg/s in
-    0.55 s: with every check point kept once settled (a mend tried for the first) the motion had 9.000012 A
-    between two of the flip's check points and went to the OCP, 10 s.  The least-snap motion: within the
-    current (hand inverse densely, 0.05 ms, to the final check's 1e-6) and the jerk limit, at the end values,
-    above the unconstrained quintic's cost (a relaxation), flown by the FMU."""
+    """Two requests through zero rate, drawn like the random-start bench's (other seeds).  Under 20000
+    deg/s^3, 265 -> -242.5 deg/s in 0.571 s: the rounds stalled at a change of 2.6e-5 of the acceleration
+    peak (above ``A_TOL``) and the OCP took it, 84 s; now the stall ends the rounds.  Under the default
+    limits, -256 -> 254.5 deg/s in 0.55 s: with every check point kept once settled (a mend tried for the
+    first) the motion had 9.000012 A between two of the flip's check points and went to the OCP, 10 s.  The
+    least-snap motion: within the current (hand inverse densely, 0.05 ms, to the final check's 1e-6) and the
+    jerk limit, at the end values, above the unconstrained quintic's cost (a relaxation), flown by the FMU."""
     lim = Limits.from_plant(plant, j_max=j_max)
     res = min_jerk(plant, w0, w1, T, lim)
     prof = res.profile
